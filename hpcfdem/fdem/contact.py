@@ -31,9 +31,12 @@ Fragment contact, switched on by the solver at the first failure (no search befo
   carried over rebuilds by a stable key (:func:`pair_keys`, :func:`carry_armed`).
   Without this rule a newly found pair could start at a depth of up to d_max, and its
   penalty energy ½ k d² appeared in one step (the G_c ÷ 100 case of the stability bench).
-  Fragment–fragment contact is frictionless (a history-free velocity-regularised Coulomb
-  law is unstable in explicit time at these masses); friction acts at the platens and on
-  damaged interfaces, which carry the sliding of crack faces that were bonded.
+* friction (``contact_forces_friction``, ``contact.friction``): Coulomb with a tangential
+  penalty spring per pair (Cundall–Strack stick–slip with history, as at the platens; a
+  history-free velocity-regularised law is unstable in explicit time at these masses),
+  the history carried over rebuilds with the pair keys (:func:`carry_rows`), the slip
+  dissipation returned for the friction term of the ledger. ``contact_forces`` is the
+  frictionless kernel (kept for callers of the earlier signature).
 """
 
 from __future__ import annotations
@@ -289,6 +292,155 @@ def contact_forces(x, faces, cand_node, cand_face, kc, d_max, armed, arm_tol, f)
         f[i2, 1] -= wc * fy
         f[i2, 2] -= wc * fz
     return e, nact
+
+
+@njit(cache=True, fastmath=True)
+def contact_forces_friction(x, v, faces, cand_node, cand_face, kc, d_max, armed, arm_tol,
+                            mu, dt, ut, f):
+    """Narrow phase with Coulomb friction: node-to-face penalty + stick–slip spring.
+
+    The normal part is :func:`contact_forces` (same test, arming, weights). Friction is a
+    Cundall–Strack tangential spring per pair with history ``ut`` (the 3-D elastic
+    tangential displacement of the node against the face point it touches)::
+
+        v_rel = v_s − (w_a v_a + w_b v_b + w_c v_c),   v_t = v_rel − (v_rel·n) n
+        u_t ← (u_t − (u_t·n) n) + v_t dt          (kept in the current tangent plane)
+        f_t = −k u_t,   |f_t| ≤ μ f_n             (slip: u_t scaled back to the cap)
+
+    k = kc (the normal penalty; the tangential spring acts ⟂ the normal one, so the stable
+    time step computed with kc holds). The slip increment of the step dissipates
+    μ f_n (|u_t,trial| − μ f_n/k) (returned), the spring stores ½ k |u_t|² (in the penalty
+    energy). A pair out of contact has its spring cleared. Reactions spread to the face
+    nodes with the barycentric weights (momentum conserved).
+
+    Parameters
+    ----------
+    x, v, f : (n, 3) positions [m], velocities [m/s], forces [N] (accumulated)
+    faces, cand_node, cand_face, kc, d_max, armed, arm_tol : as :func:`contact_forces`
+    mu : Coulomb coefficient (0: frictionless, same forces as :func:`contact_forces`)
+    dt : time step [s];  ut : (k, 3) tangential spring per pair [m], updated in place
+        (carry it over rebuilds with :func:`carry_rows` and :func:`pair_keys`)
+
+    Returns
+    -------
+    (penalty energy, normal + tangential [J], active contacts, slip dissipation [J])
+    """
+    e = 0.0
+    nact = 0
+    dslip = 0.0
+    for q in range(cand_node.shape[0]):
+        s = cand_node[q]
+        fi = cand_face[q]
+        i0, i1, i2 = faces[fi, 0], faces[fi, 1], faces[fi, 2]
+        e1x = x[i1, 0] - x[i0, 0]
+        e1y = x[i1, 1] - x[i0, 1]
+        e1z = x[i1, 2] - x[i0, 2]
+        e2x = x[i2, 0] - x[i0, 0]
+        e2y = x[i2, 1] - x[i0, 1]
+        e2z = x[i2, 2] - x[i0, 2]
+        nx = e1y * e2z - e1z * e2y
+        ny = e1z * e2x - e1x * e2z
+        nz = e1x * e2y - e1y * e2x
+        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if nn == 0.0:
+            ut[q, 0] = 0.0
+            ut[q, 1] = 0.0
+            ut[q, 2] = 0.0
+            continue
+        nx /= nn
+        ny /= nn
+        nz /= nn
+        rx = x[s, 0] - x[i0, 0]
+        ry = x[s, 1] - x[i0, 1]
+        rz = x[s, 2] - x[i0, 2]
+        d = rx * nx + ry * ny + rz * nz
+        if d >= -arm_tol:
+            armed[q] = 1
+        inside = armed[q] != 0 and d < 0.0 and d >= -d_max[fi]
+        wa = 0.0
+        wb = 0.0
+        wc = 0.0
+        if inside:
+            px = rx - d * nx
+            py = ry - d * ny
+            pz = rz - d * nz
+            d00 = e1x * e1x + e1y * e1y + e1z * e1z
+            d01 = e1x * e2x + e1y * e2y + e1z * e2z
+            d11 = e2x * e2x + e2y * e2y + e2z * e2z
+            d20 = px * e1x + py * e1y + pz * e1z
+            d21 = px * e2x + py * e2y + pz * e2z
+            den = d00 * d11 - d01 * d01
+            wb = (d11 * d20 - d01 * d21) / den
+            wc = (d00 * d21 - d01 * d20) / den
+            wa = 1.0 - wb - wc
+            inside = wa >= 0.0 and wb >= 0.0 and wc >= 0.0
+        if not inside:
+            ut[q, 0] = 0.0
+            ut[q, 1] = 0.0
+            ut[q, 2] = 0.0
+            continue
+        nact += 1
+        fn = -kc * d  # > 0
+        e += 0.5 * kc * d * d
+        fx = fn * nx
+        fy = fn * ny
+        fz = fn * nz
+        if mu > 0.0:
+            vx = v[s, 0] - (wa * v[i0, 0] + wb * v[i1, 0] + wc * v[i2, 0])
+            vy = v[s, 1] - (wa * v[i0, 1] + wb * v[i1, 1] + wc * v[i2, 1])
+            vz = v[s, 2] - (wa * v[i0, 2] + wb * v[i1, 2] + wc * v[i2, 2])
+            vn = vx * nx + vy * ny + vz * nz
+            un = ut[q, 0] * nx + ut[q, 1] * ny + ut[q, 2] * nz
+            ux = ut[q, 0] - un * nx + (vx - vn * nx) * dt
+            uy = ut[q, 1] - un * ny + (vy - vn * ny) * dt
+            uz = ut[q, 2] - un * nz + (vz - vn * nz) * dt
+            ul = math.sqrt(ux * ux + uy * uy + uz * uz)
+            cap = mu * fn / kc
+            if ul > cap:
+                dslip += mu * fn * (ul - cap)
+                sc = cap / ul
+                ux *= sc
+                uy *= sc
+                uz *= sc
+            ut[q, 0] = ux
+            ut[q, 1] = uy
+            ut[q, 2] = uz
+            e += 0.5 * kc * (ux * ux + uy * uy + uz * uz)
+            fx -= kc * ux
+            fy -= kc * uy
+            fz -= kc * uz
+        else:
+            ut[q, 0] = 0.0
+            ut[q, 1] = 0.0
+            ut[q, 2] = 0.0
+        f[s, 0] += fx
+        f[s, 1] += fy
+        f[s, 2] += fz
+        f[i0, 0] -= wa * fx
+        f[i0, 1] -= wa * fy
+        f[i0, 2] -= wa * fz
+        f[i1, 0] -= wb * fx
+        f[i1, 1] -= wb * fy
+        f[i1, 2] -= wb * fz
+        f[i2, 0] -= wc * fx
+        f[i2, 1] -= wc * fy
+        f[i2, 2] -= wc * fz
+    return e, nact, dslip
+
+
+def carry_rows(old_keys, old_rows, new_keys):
+    """(k, …) float history rows of the new candidate pairs: a pair keeps the row it had
+    before the rebuild (matched by :func:`pair_keys`), a new pair starts at zero (e.g. the
+    friction springs ``ut`` of :func:`contact_forces_friction`)."""
+    out = np.zeros((new_keys.shape[0],) + old_rows.shape[1:], old_rows.dtype)
+    if old_keys.shape[0] == 0 or new_keys.shape[0] == 0:
+        return out
+    order = np.argsort(old_keys)
+    sk = old_keys[order]
+    pos = np.minimum(np.searchsorted(sk, new_keys), sk.shape[0] - 1)
+    hit = sk[pos] == new_keys
+    out[hit] = old_rows[order[pos[hit]]]
+    return out
 
 
 def pair_keys(cand_node, cand_face, n_surface, failed, n_interfaces):

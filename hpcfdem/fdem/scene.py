@@ -62,12 +62,14 @@ class Contact:
     enabled: bool = True  # fragment contact (switched on at the first failure only)
     penalty_factor: float = 1.0  # k = factor × E × h_median (per node-face contact)
     rebuild_every: int = 20  # broad-phase rebuild period [steps]
+    friction: float = 0.3  # fragment–fragment Coulomb coefficient (as cohesive.friction)
 
 
 @dataclass(frozen=True)
 class Damping:
     element_ratio: float = 0.05  # stiffness-proportional ratio at the highest tet frequency
     mass_ratio: float = 0.0  # mass-proportional ratio at the grain's first axial mode
+    relative_ratio: float = 0.0  # ratio at the first mode, on v minus the rigid motion
 
 
 @dataclass(frozen=True)
@@ -109,6 +111,11 @@ class Scene:
             raise ValueError("platens: step_displacement or velocity must be > 0")
         if p.max_displacement <= 0:
             raise ValueError("platens: max_displacement must be > 0")
+        if min(p.friction, c.friction, self.contact.friction) < 0:
+            raise ValueError("friction coefficients (platens, cohesive, contact) must be ≥ 0")
+        d = self.damping
+        if min(d.element_ratio, d.mass_ratio, d.relative_ratio) < 0:
+            raise ValueError("damping ratios must be ≥ 0")
         if not (0 < self.timestep.safety <= 1):
             raise ValueError("timestep.safety must be in (0, 1]")
         if self.output.record_every < 1 or self.contact.rebuild_every < 1:
