@@ -83,7 +83,8 @@ class Output:
     record_every: int = 50  # curve + energy record period [steps]
     snapshots: int = 5  # VTU snapshots over the run (0: none)
     energy_tolerance: float = 0.05  # stop if |balance error| > tol × platen work
-    energy_floor: float = 1e-9  # alarm active only once the platen work exceeds this [J]
+    energy_floor: float = 1e-9  # absolute alarm floor [J], used if energy_floor_fraction = 0
+    energy_floor_fraction: float = 1e-3  # alarm once W > fraction × V σ_min²/(2E) (energy.py)
     hdf5: bool = True  # write curve.h5 next to curve.csv
 
 
