@@ -44,7 +44,8 @@ def run(args) -> int:
     n_max = int(np.ceil(scene.platens.max_displacement / stepper.d_step)) + 1
     if args.max_steps:
         n_max = min(n_max, args.max_steps)
-    hooks = [SnapshotHook(out, scene.output.snapshots, n_max)] if scene.output.snapshots else []
+    hooks = ([SnapshotHook(out, scene.output.snapshots, n_max, xdmf=scene.output.xdmf)]
+             if scene.output.snapshots else [])
     result = run_loop(stepper, max_steps=args.max_steps, hooks=hooks)
     write_outputs(result, out, scene, hdf5=scene.output.hdf5)
     s = result.summary

@@ -1,8 +1,16 @@
 """Files of a crush run: summary.json, curve.csv/.h5, energy.csv, fields.vtu, snapshots.
 
+Snapshots (ParaView): ``snapshot_<step>.vtu`` each, and the same snapshots as one XDMF
+time series ``snapshots.xdmf`` + ``snapshots.h5`` (meshio ``TimeSeriesWriter``: the
+reference mesh once, then per snapshot at time t = step × dt the point field
+``displacement`` [m] (use "Warp By Vector") and the cell field ``interface_damage_max``).
+The XDMF file is rewritten after every snapshot, so a run that stops early leaves a
+readable series.
+
 Public
 ------
-SnapshotHook(out_dir, n_snapshots, max_steps)   VTU snapshots during the run (a solver hook)
+SnapshotHook(out_dir, n_snapshots, max_steps, xdmf=True)   VTU (+ XDMF) snapshots (a hook)
+XdmfSeries(path, points, tets)                  the XDMF time series writer it uses
 write_outputs(result, out_dir, scene, hdf5=True) -> dict of written paths
 write_vtu(path, state, point_data=None, cell_data=None)
 """
@@ -41,13 +49,51 @@ def write_vtu(path: Path, state, x: np.ndarray | None = None, cell_data: dict | 
         "displacement": disp}, cell_data=cd))
 
 
-class SnapshotHook:
-    """Write ``n`` VTU snapshots evenly over ``max_steps`` steps into ``out_dir``."""
+class XdmfSeries:
+    """An XDMF time series of one tet mesh (meshio ``TimeSeriesWriter``, HDF5 heavy data).
 
-    def __init__(self, out_dir: Path, n: int, max_steps: int):
+    ``path`` the ``.xdmf`` file; the heavy data go to the ``.h5`` next to it (meshio would
+    put it in the working directory). ``points`` (n, 3) reference positions [m], ``tets``
+    (t, 4). :meth:`write` adds one time; :meth:`close` closes the HDF5 file.
+    """
+
+    def __init__(self, path: Path, points: np.ndarray, tets: np.ndarray):
+        import h5py
+        from meshio.xdmf import TimeSeriesWriter
+
+        self.path = Path(path)
+        self._w = TimeSeriesWriter(self.path)
+        self._w.h5_filename = str(self.path.with_suffix(".h5"))
+        self._w.h5_file = h5py.File(self._w.h5_filename, "w")
+        self._w.write_points_cells(np.asarray(points, np.float64), [("tetra", tets)])
+        self.times: list[float] = []
+
+    def write(self, t: float, point_data: dict, cell_data: dict) -> None:
+        """Add the fields at time ``t`` [s]; flush the HDF5 file and rewrite the XML."""
+        from meshio._common import write_xml
+
+        self._w.write_data(t, point_data={k: np.asarray(v) for k, v in point_data.items()},
+                           cell_data={k: [np.asarray(v)] for k, v in cell_data.items()})
+        self.times.append(float(t))
+        self._w.h5_file.flush()
+        write_xml(self.path, self._w.xdmf_file)
+
+    def close(self) -> None:
+        """Close the HDF5 file (idempotent)."""
+        if self._w.h5_file:
+            self._w.h5_file.close()
+
+
+class SnapshotHook:
+    """Write ``n`` snapshots evenly over ``max_steps`` steps into ``out_dir``: a VTU each,
+    and (``xdmf``) one XDMF time series ``snapshots.xdmf`` of them."""
+
+    def __init__(self, out_dir: Path, n: int, max_steps: int, xdmf: bool = True):
         self.out_dir = Path(out_dir)
         self.every = max(1, max_steps // max(n, 1))
         self.n = n
+        self.xdmf = xdmf
+        self.series: XdmfSeries | None = None
         self.written: list[Path] = []
         self._next = self.every
 
@@ -55,9 +101,20 @@ class SnapshotHook:
         if self.n <= 0 or stepper.step_index < self._next:
             return
         self._next += self.every
+        st = stepper.state
         p = self.out_dir / f"snapshot_{stepper.step_index:07d}.vtu"
-        write_vtu(p, stepper.state)
+        write_vtu(p, st)
         self.written.append(p)
+        if self.xdmf:
+            if self.series is None:
+                self.series = XdmfSeries(self.out_dir / "snapshots.xdmf", st.X, st.tets)
+            self.series.write(stepper.step_index * stepper.dt,
+                              {"displacement": st.x - st.X},
+                              {"interface_damage_max": _interface_damage_per_tet(st)})
+
+    def on_end(self, stepper, result) -> None:
+        if self.series is not None:
+            self.series.close()
 
 
 def write_outputs(result, out_dir: str | Path, scene, hdf5: bool = True) -> dict:

@@ -82,6 +82,7 @@ class TimeStep:
 class Output:
     record_every: int = 50  # curve + energy record period [steps]
     snapshots: int = 5  # VTU snapshots over the run (0: none)
+    xdmf: bool = True  # the snapshots also as one XDMF time series (snapshots.xdmf + .h5)
     energy_tolerance: float = 0.05  # stop if |balance error| > tol × platen work
     energy_floor: float = 1e-9  # absolute alarm floor [J], used if energy_floor_fraction = 0
     energy_floor_fraction: float = 1e-3  # alarm once W > fraction × V σ_min²/(2E) (energy.py)
