@@ -47,10 +47,11 @@ def damping_coefficient(ratio: float, material, height: float) -> float:
 
 def node_labels(n_nodes: int, tet_labels: np.ndarray | None, split: bool) -> np.ndarray:
     """Fragment label per node (n,) int64: the label of the node's tet on a split mesh
-    (node 4k+j belongs to tet k); all zero without labels or on a conforming mesh."""
+    (node j·t + k belongs to tet k); all zero without labels or on a conforming mesh."""
     if tet_labels is None or not split:
         return np.zeros(n_nodes, np.int64)
-    return np.ascontiguousarray(np.asarray(tet_labels, np.int64)[np.arange(n_nodes) // 4])
+    labels = np.asarray(tet_labels, np.int64)
+    return np.ascontiguousarray(labels[np.arange(n_nodes) % labels.shape[0]])
 
 
 @njit(cache=True)

@@ -8,12 +8,14 @@ phases in order::
     interface_forces  f += f_coh(x, v)            (kernels_cohesive; any interface list)
     platen_forces     f += f_platen(x, v)         (contact)
     contact_forces    f += f_frag(x, v)           (contact, only after the first failure)
-    leapfrog          v, x ← central differences  (energies of the step as return values)
+    leapfrog          v, x ← central differences  (kernels_split.leapfrog_split)
 
-Node layout: with interfaces every tet owns its four nodes, node ``4k + j`` is vertex
-``j`` of tet ``k`` (see :mod:`hpcfdem.meshing.cohesive`): the tet loop walks memory
-linearly and overwrites f (no zeroing pass). An elastic-only scene keeps the conforming
-mesh (shared nodes): the same kernel accumulates into a zeroed f.
+Node layout: with interfaces every tet owns its four nodes, node ``j·t + k`` is vertex
+``j`` of tet ``k`` (see :mod:`hpcfdem.meshing.cohesive`), and the solver runs the
+vectorised split kernels of :mod:`hpcfdem.fdem.kernels_split` on it (each node written
+once: no zeroing pass). The kernels here are the reference versions over (n, 3) arrays
+in any node numbering: the elastic-only scene (conforming mesh, shared nodes: the tet
+kernel accumulates into a zeroed f), the verification tests and the output stresses.
 
 Tetrahedron (constant strain, St Venant–Kirchhoff, rotation invariant)
 -----------------------------------------------------------------------
@@ -46,7 +48,7 @@ def tet_forces(x, v, tets, bmat, vol, lam, mu, beta, accumulate, f):
     Parameters
     ----------
     x, v : (n, 3) positions [m] and velocities [m/s]
-    tets : (t, 4) node ids of each tet (split mesh: tets[k, j] = 4k + j)
+    tets : (t, 4) node ids of each tet (split mesh: tets[k, j] = j·t + k)
     accumulate : False for a split mesh (each node has one tet: f is overwritten, which
         fuses the zeroing), True for a conforming mesh (f must be zeroed before; +=)
     bmat : (t, 9) inverse reference edge matrix D_m⁻¹, row-major [1/m]
@@ -192,42 +194,13 @@ def tet_forces(x, v, tets, bmat, vol, lam, mu, beta, accumulate, f):
     return w_tot, p_damp
 
 
-@njit(cache=True, fastmath=True)
 def leapfrog(x, v, f, inv_m, dt, alpha):
-    """Central-difference update in place, mass-proportional damping α [1/s].
+    """Central-difference update in place of (n, 3) arrays in any memory order: the
+    equations above, computed by :func:`hpcfdem.fdem.kernels_split.leapfrog_split` on the
+    (3, n) transposes. Returns (kinetic energy ½ m v⁻·v⁺ [J], damping dissipation [J])."""
+    from .kernels_split import leapfrog_split
 
-    Parameters
-    ----------
-    x, v, f : (n, 3) positions, velocities (at the half step, in: v⁻, out: v⁺), forces
-    inv_m : (n,) inverse lumped nodal masses [1/kg]; 0 marks a kinematic node that moves
-        with its prescribed velocity v
-    dt : time step [s];  alpha : mass-proportional damping [1/s]
-
-    Returns
-    -------
-    (kinetic energy ½ m v⁻·v⁺ [J], damping dissipation of the step α m |v̄|² dt [J])
-    """
-    a = 1.0 - 0.5 * alpha * dt
-    c = 1.0 / (1.0 + 0.5 * alpha * dt)
-    ke = 0.0
-    dd = 0.0
-    n = x.shape[0]
-    for i in range(n):
-        im = inv_m[i]
-        if im == 0.0:  # kinematic node: prescribed velocity, no energy counted
-            for d in range(3):
-                x[i, d] += dt * v[i, d]
-            continue
-        m = 1.0 / im
-        for d in range(3):
-            vo = v[i, d]
-            vn = (a * vo + dt * f[i, d] * im) * c
-            v[i, d] = vn
-            x[i, d] += dt * vn
-            ke += 0.5 * m * vo * vn
-            vm = 0.5 * (vo + vn)
-            dd += alpha * m * vm * vm * dt
-    return ke, dd
+    return leapfrog_split(x.T, v.T, f.T, inv_m, dt, alpha)
 
 
 @njit(cache=True)

@@ -39,9 +39,9 @@ result to round-off; the bench reports the share of interfaces that take it.
 
 from __future__ import annotations
 
-import math
-
 from numba import njit
+
+from .cohesive_pair import add_pair_force, pair_law, shear_frame
 
 
 @njit(cache=True, fastmath=True)
@@ -122,112 +122,110 @@ def interface_forces(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2, 
                 f[b2, 1] -= wk * u2y
                 f[b2, 2] -= wk * u2z
                 continue
-        # mid-plane edges
-        ex = 0.5 * (x[a1, 0] + x[b1, 0] - x[a0, 0] - x[b0, 0])
-        ey = 0.5 * (x[a1, 1] + x[b1, 1] - x[a0, 1] - x[b0, 1])
-        ez = 0.5 * (x[a1, 2] + x[b1, 2] - x[a0, 2] - x[b0, 2])
-        gx = 0.5 * (x[a2, 0] + x[b2, 0] - x[a0, 0] - x[b0, 0])
-        gy = 0.5 * (x[a2, 1] + x[b2, 1] - x[a0, 1] - x[b0, 1])
-        gz = 0.5 * (x[a2, 2] + x[b2, 2] - x[a0, 2] - x[b0, 2])
-        nx = ey * gz - ez * gy
-        ny = ez * gx - ex * gz
-        nz = ex * gy - ey * gx
-        inv = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
-        nx *= inv
-        ny *= inv
-        nz *= inv
-        # shear frame from n alone (independent of node order and of which side is A):
-        # t1 = global x projected on the face, global z if the face is nearly ⟂ x
-        if abs(nx) < 0.99:
-            inv = 1.0 / math.sqrt(1.0 - nx * nx)
-            t1x = (1.0 - nx * nx) * inv
-            t1y = -nx * ny * inv
-            t1z = -nx * nz * inv
-        else:
-            inv = 1.0 / math.sqrt(1.0 - nz * nz)
-            t1x = -nz * nx * inv
-            t1y = -nz * ny * inv
-            t1z = (1.0 - nz * nz) * inv
-        t2x = ny * t1z - nz * t1y
-        t2y = nz * t1x - nx * t1z
-        t2z = nx * t1y - ny * t1x
+        nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z = shear_frame(x, a0, a1, a2, b0, b1, b2)
         for k in range(3):
             na = iface[i, k]
             nb = iface[i, 3 + k]
-            dx = x[nb, 0] - x[na, 0]
-            dy = x[nb, 1] - x[na, 1]
-            dz = x[nb, 2] - x[na, 2]
-            dn = dx * nx + dy * ny + dz * nz
-            d1 = dx * t1x + dy * t1y + dz * t1z
-            d2 = dx * t2x + dy * t2y + dz * t2z
-            dnp = dn if dn > 0.0 else 0.0
-            D = dmg[i, k]
-            a1r = abs(d1)
-            a2r = abs(d2)
-            r = dnp * inv_sn
-            if a1r * inv_t1 > r:
-                r = a1r * inv_t1
-            if a2r * inv_t2 > r:
-                r = a2r * inv_t2
-            r *= K
-            sq = dnp * dnp + d1 * d1 + d2 * d2
-            if D < 1.0 and r > 1.0:
-                dm = math.sqrt(sq)
-                dm0 = dm / r
-                dmf = 2.0 * gc / (K * dm0)
-                Dt = dmf * (dm - dm0) / (dm * (dmf - dm0))
-                if Dt > 1.0:
-                    Dt = 1.0
-                if Dt > D:
-                    d_frac += w * 0.5 * K * sq * (Dt - D)
-                    if Dt >= 1.0:
-                        n_new_failed += 1
-                    D = Dt
-                    dmg[i, k] = D
-            if D >= 1.0 and (d1 * d1 + d2 * d2 > area[i] or dn * dn > area[i]):
-                # a failed pair slid or flew further apart than the face size: it no longer
-                # faces its partner, fragment contact (node-to-face) takes over
-                slip[i, k, 0] = d1
-                slip[i, k, 1] = d2
-                continue
-            soft = (1.0 - D) * K
-            tn = soft * dn if dn > 0.0 else K * dn
-            t1 = soft * d1
-            t2 = soft * d2
-            tx = tn * nx + t1 * t1x + t2 * t2x
-            ty = tn * ny + t1 * t1y + t2 * t2y
-            tz = tn * nz + t1 * t1z + t2 * t2z
-            if dn < 0.0 and D > 0.0 and mu_f > 0.0:
-                # friction on the damaged fraction D: a tangential spring K about the
-                # accumulated slip, capped at μ|tn| (Alfano & Sacco 2006)
-                g1 = d1 - slip[i, k, 0]
-                g2 = d2 - slip[i, k, 1]
-                cap = mu_f * (-tn)
-                mag = K * math.sqrt(g1 * g1 + g2 * g2)
-                if mag > cap:
-                    sc = cap / mag
-                    d_fric += D * w * cap * (mag - cap) / K
-                    g1 *= sc
-                    g2 *= sc
-                    slip[i, k, 0] = d1 - g1
-                    slip[i, k, 1] = d2 - g2
-                tx += D * K * (g1 * t1x + g2 * t2x)
-                ty += D * K * (g1 * t1y + g2 * t2y)
-                tz += D * K * (g1 * t1z + g2 * t2z)
-                e_el += w * 0.5 * (K * dn * dn + soft * (d1 * d1 + d2 * d2)
-                                   + D * K * (g1 * g1 + g2 * g2))
-            else:
-                if D > 0.0:  # open (or frictionless): the friction spring is unstretched
-                    slip[i, k, 0] = d1
-                    slip[i, k, 1] = d2
-                if dn < 0.0:
-                    e_el += w * 0.5 * (K * dn * dn + soft * (d1 * d1 + d2 * d2))
-                else:
-                    e_el += w * 0.5 * soft * sq
-            f[na, 0] += w * tx
-            f[na, 1] += w * ty
-            f[na, 2] += w * tz
-            f[nb, 0] -= w * tx
-            f[nb, 1] -= w * ty
-            f[nb, 2] -= w * tz
+            carries, tx, ty, tz, e, dfr, dfc, nf = pair_law(
+                x, na, nb, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area[i],
+                inv_sn, inv_t1, inv_t2, gc, mu_f, dmg, slip, i, k)
+            e_el += e
+            d_frac += dfr
+            d_fric += dfc
+            n_new_failed += nf
+            if carries:
+                add_pair_force(f, na, nb, w * tx, w * ty, w * tz)
+    return e_el, d_frac, d_fric, n_new_failed
+
+
+@njit(cache=True, fastmath=True)
+def linear_pair_forces(x, pa, pb, wk, lim, f, viol):
+    """Forces of the node pairs of intact interfaces in their linear range, pair by pair.
+
+    A pair of an intact interface (D = 0) with K|Δ| ≤ min(σn, τ1, τ2) cannot initiate
+    damage (r ≤ K|Δ|/σ_min ≤ 1) and its traction is K Δ in every direction, compression
+    included: no frame, no square root, and each pair decides on its own (the per-interface
+    fast path of :func:`interface_forces` needs all three). A pair outside that range is
+    flagged in ``viol`` and left to the full law (:func:`pair_list_forces`); a pair with
+    lim < 0 belongs to an active interface that the full law computes.
+
+    Parameters
+    ----------
+    x : (3, n) C-contiguous positions [m] (``state.x.T``)
+    pa, pb : (p,) int node ids of each pair (side A, side B), p = 3 × interfaces
+    wk : (p,) A₀/3 · K [N/m];  lim : (p,) (σ_min / K)² [m²], or −1 for an active pair
+    f : (3, n) forces, accumulated [N] (``state.f.T``)
+    viol : (p,) uint8, set to 1 for each pair that left the linear range (not cleared)
+
+    Returns
+    -------
+    (elastic energy of the linear pairs [J], number of pairs flagged)
+    """
+    e = 0.0
+    nv = 0
+    for q in range(pa.shape[0]):
+        lq = lim[q]
+        if lq < 0.0:
+            continue
+        a = pa[q]
+        b = pb[q]
+        dx = x[0, b] - x[0, a]
+        dy = x[1, b] - x[1, a]
+        dz = x[2, b] - x[2, a]
+        s2 = dx * dx + dy * dy + dz * dz
+        if s2 <= lq:
+            w = wk[q]
+            e += 0.5 * w * s2
+            f[0, a] += w * dx
+            f[1, a] += w * dy
+            f[2, a] += w * dz
+            f[0, b] -= w * dx
+            f[1, b] -= w * dy
+            f[2, b] -= w * dz
+        else:
+            viol[q] = 1
+            nv += 1
+    return e, nv
+
+
+@njit(cache=True, fastmath=True)
+def pair_list_forces(x, iface, pairs, area, stiff, sig_n, tau_1, tau_2, gc, mu_f, dmg, slip,
+                     f):
+    """Full cohesive law of single node pairs ``pairs`` (pair q is pair q mod 3 of interface
+    q div 3), added into f; damage and slip updated in place.
+
+    The pairs a step hands over from :func:`linear_pair_forces` to the full law: the other
+    pairs of their interfaces were computed linearly in the same step. Arguments as in
+    :func:`interface_forces` (x : (n, 3) positions [m], f : (n, 3) forces [N]).
+
+    Returns
+    -------
+    (elastic energy [J], fracture dissipation [J], friction dissipation [J], pairs that
+     reached D = 1)
+    """
+    e_el = 0.0
+    d_frac = 0.0
+    d_fric = 0.0
+    n_new_failed = 0
+    inv_sn = 1.0 / sig_n
+    inv_t1 = 1.0 / tau_1
+    inv_t2 = 1.0 / tau_2
+    for p in range(pairs.shape[0]):
+        i = pairs[p] // 3
+        k = pairs[p] - 3 * i
+        K = stiff[i]
+        w = area[i] * (1.0 / 3.0)
+        nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z = shear_frame(
+            x, iface[i, 0], iface[i, 1], iface[i, 2], iface[i, 3], iface[i, 4], iface[i, 5])
+        na = iface[i, k]
+        nb = iface[i, 3 + k]
+        carries, tx, ty, tz, e, dfr, dfc, nf = pair_law(
+            x, na, nb, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area[i],
+            inv_sn, inv_t1, inv_t2, gc, mu_f, dmg, slip, i, k)
+        e_el += e
+        d_frac += dfr
+        d_fric += dfc
+        n_new_failed += nf
+        if carries:
+            add_pair_force(f, na, nb, w * tx, w * ty, w * tz)
     return e_el, d_frac, d_fric, n_new_failed

@@ -24,12 +24,13 @@ order is the global interface order on any number of ranks, so every rank count 
 the same nodal forces bit for bit (the gather is compiled *without* fastmath so the
 accumulation chain is never reassociated).
 
-The physics is the one of ``interface_forces`` line by line (bilinear intrinsic law,
-max-nominal-stress initiation, linear softening with mode-independent G_c, compression
-penalty and stick–slip friction with slip history on damaged points; Camanho & Dávila,
-NASA/TM-2002-211737; Alfano & Sacco 2006); only the destination of the forces differs.
-``tests/parallel/test_domain.py`` checks it against the scatter kernel on a deformed,
-damaged state, so the two cannot drift apart unnoticed.
+The physics is the one of ``interface_forces``: both call the same inlined pair law
+(:mod:`hpcfdem.fdem.cohesive_pair`: bilinear intrinsic law, max-nominal-stress
+initiation, linear softening with mode-independent G_c, compression penalty and stick–slip
+friction with slip history on damaged points; Camanho & Dávila, NASA/TM-2002-211737;
+Alfano & Sacco 2006); only the destination of the forces differs.
+``tests/parallel/test_domain.py`` checks the two kernels against each other on a
+deformed, damaged state.
 
 Public
 ------
@@ -43,9 +44,9 @@ zero_rows(f, rows), add_mapped(f, src, dst, src_rows)  row helpers of the contac
 
 from __future__ import annotations
 
-import math
-
 from numba import njit
+
+from .cohesive_pair import pair_law, shear_frame
 
 
 @njit(cache=True, inline="always")
@@ -145,110 +146,21 @@ def interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1,
                 _deliver(f, F, direct, i, 1, a1, b1, wk * u1x, wk * u1y, wk * u1z)
                 _deliver(f, F, direct, i, 2, a2, b2, wk * u2x, wk * u2y, wk * u2z)
                 continue
-        # mid-plane edges
-        ex = 0.5 * (x[a1, 0] + x[b1, 0] - x[a0, 0] - x[b0, 0])
-        ey = 0.5 * (x[a1, 1] + x[b1, 1] - x[a0, 1] - x[b0, 1])
-        ez = 0.5 * (x[a1, 2] + x[b1, 2] - x[a0, 2] - x[b0, 2])
-        gx = 0.5 * (x[a2, 0] + x[b2, 0] - x[a0, 0] - x[b0, 0])
-        gy = 0.5 * (x[a2, 1] + x[b2, 1] - x[a0, 1] - x[b0, 1])
-        gz = 0.5 * (x[a2, 2] + x[b2, 2] - x[a0, 2] - x[b0, 2])
-        nx = ey * gz - ez * gy
-        ny = ez * gx - ex * gz
-        nz = ex * gy - ey * gx
-        inv = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
-        nx *= inv
-        ny *= inv
-        nz *= inv
-        # shear frame from n alone (independent of node order and of which side is A):
-        # t1 = global x projected on the face, global z if the face is nearly ⟂ x
-        if abs(nx) < 0.99:
-            inv = 1.0 / math.sqrt(1.0 - nx * nx)
-            t1x = (1.0 - nx * nx) * inv
-            t1y = -nx * ny * inv
-            t1z = -nx * nz * inv
-        else:
-            inv = 1.0 / math.sqrt(1.0 - nz * nz)
-            t1x = -nz * nx * inv
-            t1y = -nz * ny * inv
-            t1z = (1.0 - nz * nz) * inv
-        t2x = ny * t1z - nz * t1y
-        t2y = nz * t1x - nx * t1z
-        t2z = nx * t1y - ny * t1x
+        nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z = shear_frame(x, a0, a1, a2, b0, b1, b2)
         for k in range(3):
             na = iface[i, k]
             nb = iface[i, 3 + k]
-            dx = x[nb, 0] - x[na, 0]
-            dy = x[nb, 1] - x[na, 1]
-            dz = x[nb, 2] - x[na, 2]
-            dn = dx * nx + dy * ny + dz * nz
-            d1 = dx * t1x + dy * t1y + dz * t1z
-            d2 = dx * t2x + dy * t2y + dz * t2z
-            dnp = dn if dn > 0.0 else 0.0
-            D = dmg[i, k]
-            a1r = abs(d1)
-            a2r = abs(d2)
-            r = dnp * inv_sn
-            if a1r * inv_t1 > r:
-                r = a1r * inv_t1
-            if a2r * inv_t2 > r:
-                r = a2r * inv_t2
-            r *= K
-            sq = dnp * dnp + d1 * d1 + d2 * d2
-            if D < 1.0 and r > 1.0:
-                dm = math.sqrt(sq)
-                dm0 = dm / r
-                dmf = 2.0 * gc / (K * dm0)
-                Dt = dmf * (dm - dm0) / (dm * (dmf - dm0))
-                if Dt > 1.0:
-                    Dt = 1.0
-                if Dt > D:
-                    d_frac += w * 0.5 * K * sq * (Dt - D)
-                    if Dt >= 1.0:
-                        n_new_failed += 1
-                    D = Dt
-                    dmg[i, k] = D
-            if D >= 1.0 and (d1 * d1 + d2 * d2 > area[i] or dn * dn > area[i]):
-                # a failed pair slid or flew further apart than the face size: it no longer
-                # faces its partner, fragment contact (node-to-face) takes over
-                slip[i, k, 0] = d1
-                slip[i, k, 1] = d2
-                _deliver_nothing(F, direct, i, k)
-                continue
-            soft = (1.0 - D) * K
-            tn = soft * dn if dn > 0.0 else K * dn
-            t1 = soft * d1
-            t2 = soft * d2
-            tx = tn * nx + t1 * t1x + t2 * t2x
-            ty = tn * ny + t1 * t1y + t2 * t2y
-            tz = tn * nz + t1 * t1z + t2 * t2z
-            if dn < 0.0 and D > 0.0 and mu_f > 0.0:
-                # friction on the damaged fraction D: a tangential spring K about the
-                # accumulated slip, capped at μ|tn| (Alfano & Sacco 2006)
-                g1 = d1 - slip[i, k, 0]
-                g2 = d2 - slip[i, k, 1]
-                cap = mu_f * (-tn)
-                mag = K * math.sqrt(g1 * g1 + g2 * g2)
-                if mag > cap:
-                    sc = cap / mag
-                    d_fric += D * w * cap * (mag - cap) / K
-                    g1 *= sc
-                    g2 *= sc
-                    slip[i, k, 0] = d1 - g1
-                    slip[i, k, 1] = d2 - g2
-                tx += D * K * (g1 * t1x + g2 * t2x)
-                ty += D * K * (g1 * t1y + g2 * t2y)
-                tz += D * K * (g1 * t1z + g2 * t2z)
-                e_el += w * 0.5 * (K * dn * dn + soft * (d1 * d1 + d2 * d2)
-                                   + D * K * (g1 * g1 + g2 * g2))
+            carries, tx, ty, tz, e, dfr, dfc, nf = pair_law(
+                x, na, nb, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area[i],
+                inv_sn, inv_t1, inv_t2, gc, mu_f, dmg, slip, i, k)
+            e_el += e
+            d_frac += dfr
+            d_fric += dfc
+            n_new_failed += nf
+            if carries:
+                _deliver(f, F, direct, i, k, na, nb, w * tx, w * ty, w * tz)
             else:
-                if D > 0.0:  # open (or frictionless): the friction spring is unstretched
-                    slip[i, k, 0] = d1
-                    slip[i, k, 1] = d2
-                if dn < 0.0:
-                    e_el += w * 0.5 * (K * dn * dn + soft * (d1 * d1 + d2 * d2))
-                else:
-                    e_el += w * 0.5 * soft * sq
-            _deliver(f, F, direct, i, k, na, nb, w * tx, w * ty, w * tz)
+                _deliver_nothing(F, direct, i, k)
     return e_el, d_frac, d_fric, n_new_failed
 
 

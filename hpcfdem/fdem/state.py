@@ -22,12 +22,14 @@ from .cohesive_law import check_softening, penalty_stiffness
 
 @dataclass
 class State:
-    """Flat arrays of one grain (split nodes: node 4k+j is vertex j of tet k).
+    """Flat arrays of one grain (split nodes: node j·t + k is vertex j of tet k).
 
-    Nodes (n = 4t split, or the mesh's nodes if shared): x, v, f (n, 3) [m, m/s, N];
+    Nodes (n = 4t split, or the mesh's nodes if shared): x, v, f (n, 3) [m, m/s, N],
+    stored component-major (Fortran order: ``x.T`` is the C-contiguous (3, n) array the
+    step kernels of :mod:`hpcfdem.fdem.kernels_split` stream; enforced on construction);
     X (n, 3) reference [m]; mass, inv_m (n,); orig (n,) unsplit node id.
     Tets: tets (t, 4) node ids; shared (nodes shared between tets: elastic scene);
-    bmat (t, 9) D_m⁻¹ [1/m]; vol (t,) V₀ [m³].
+    bmat (t, 9) D_m⁻¹ [1/m] (Fortran order too: ``bmat.T`` is (9, t) C); vol (t,) V₀ [m³].
     Interfaces: iface (i, 6), iface_tets (i, 2), area (i,) [m²], stiff (i,) [Pa/m],
     frame_cs (i, 2) (reference cos/sin of global-x projection against edge 0→1; no longer
     read by the cohesive kernel, whose frame is a function of the normal only), dmg (i, 3),
@@ -63,6 +65,12 @@ class State:
     ut: np.ndarray
     z_bot: float
     z_top: float
+
+    def __post_init__(self):
+        for name in ("x", "v", "f", "bmat"):
+            a = getattr(self, name)
+            if not a.flags.f_contiguous:
+                setattr(self, name, np.asfortranarray(a))
 
     @property
     def n_tets(self) -> int:

@@ -1,9 +1,11 @@
 """Cohesive topology: split nodes so every tet owns its 4 nodes, one 6-node interface per
 internal face (like Abaqus COH3D6), the surface faces and the tet adjacency.
 
-Index sketch (after the split, node ``4k + j`` is local vertex ``j`` of tet ``k``)::
+Index sketch (after the split, node ``j·t + k`` is local vertex ``j`` of tet ``k``, t the
+number of tets: *vertex-major*, so that the positions of vertex j of consecutive tets are
+consecutive in memory and the tet kernel vectorises over tets)::
 
-    tet A (nodes 4A..4A+3)        tet B (nodes 4B..4B+3)
+    tet A (nodes A, t+A, 2t+A, 3t+A)   tet B (nodes B, t+B, 2t+B, 3t+B)
          a2                             b2
         /  \\      interface i:         /  \\
       a0 -- a1    iface[i] = [a0, a1, a2, b0, b1, b2]      orig(a_k) == orig(b_k)
@@ -13,6 +15,8 @@ Public
 ------
 CohesiveTopology          the split mesh (dataclass of flat arrays)
 split_for_cohesion(mesh)  TetMesh → CohesiveTopology (split nodes, interfaces)
+split_node(tet, vertex, n_tets) / node_tet(node, n_tets) / node_vertex(node, n_tets)
+                          the split numbering and its inverse
 conforming_topology(mesh) TetMesh → CohesiveTopology with shared nodes and no interfaces
                           (an elastic-only scene)
 """
@@ -26,15 +30,36 @@ import numpy as np
 from .tets import TET_FACES, TetMesh
 
 
+def split_node(tet, vertex, n_tets: int):
+    """Split-node id of local vertex ``vertex`` (0..3) of tet ``tet``: vertex·t + tet."""
+    return np.asarray(vertex) * n_tets + np.asarray(tet)
+
+
+def node_tet(node, n_tets: int):
+    """The tet owning split node ``node`` (int or array): node mod t."""
+    return np.asarray(node) % n_tets
+
+
+def node_vertex(node, n_tets: int):
+    """The local vertex (0..3) of split node ``node``: node div t."""
+    return np.asarray(node) // n_tets
+
+
+def split_tets(n_tets: int) -> np.ndarray:
+    """(t, 4) int64 node ids of the split tets: tets[k, j] = j·t + k."""
+    return (np.arange(4, dtype=np.int64)[None, :] * n_tets
+            + np.arange(n_tets, dtype=np.int64)[:, None])
+
+
 @dataclass(frozen=True)
 class CohesiveTopology:
     """Flat arrays of a tet mesh with split nodes.
 
     Attributes
     ----------
-    X : (n, 3) float64 reference coordinates [m]; split: n = 4t and node 4k+j is vertex
-        j of tet k
-    tets : (t, 4) int64 node ids of each tet (split: tets[k, j] = 4k + j)
+    X : (n, 3) float64 reference coordinates [m]; split: n = 4t and node j·t + k is
+        vertex j of tet k
+    tets : (t, 4) int64 node ids of each tet (split: tets[k, j] = j·t + k)
     orig : (n,) int64 original (shared) node id of each node
     split : True if every tet owns its nodes
     iface : (i, 6) int64 split-node ids [a0, a1, a2, b0, b1, b2], pairs in matching order,
@@ -119,8 +144,8 @@ def split_for_cohesion(mesh: TetMesh) -> CohesiveTopology:
     """
     tets = np.asarray(mesh.tets, np.int64)
     t = tets.shape[0]
-    X = np.ascontiguousarray(mesh.points[tets].reshape(-1, 3))
-    orig = tets.reshape(-1).copy()
+    X = np.ascontiguousarray(mesh.points[tets.T].reshape(-1, 3))  # vertex-major
+    orig = tets.T.reshape(-1).copy()
     # all 4t local faces: (tet, local face j) with global node ids, outward orientation
     loc = TET_FACES  # (4, 3) local vertex ids
     fglob, ftet, fj, first, second, paired = _faces_and_pairs(tets, mesh.source or mesh.name)
@@ -132,12 +157,12 @@ def split_for_cohesion(mesh: TetMesh) -> CohesiveTopology:
     ga = fglob[fa]  # (i, 3) global ids, outward of A = pointing into B
     # split ids on A
     a_loc = loc[fj[fa]]  # (i, 3) local vertex ids in A
-    a_ids = 4 * ta[:, None] + a_loc
+    a_ids = split_node(ta[:, None], a_loc, t)
     # on B, find the local vertex holding each global id of ga
     tb_nodes = tets[tb]  # (i, 4)
     match = tb_nodes[:, None, :] == ga[:, :, None]  # (i, 3, 4)
     b_loc = np.argmax(match, axis=2)
-    b_ids = 4 * tb[:, None] + b_loc
+    b_ids = split_node(tb[:, None], b_loc, t)
     iface = np.concatenate([a_ids, b_ids], axis=1)
     srt = np.lexsort((tb, ta))
     iface = np.ascontiguousarray(iface[srt])
@@ -146,10 +171,10 @@ def split_for_cohesion(mesh: TetMesh) -> CohesiveTopology:
     adjacency[ta, fj[fa]] = tb
     adjacency[tb, fj[fb]] = ta
     surf_idx = np.flatnonzero(~paired)
-    surface = 4 * ftet[surf_idx][:, None] + loc[fj[surf_idx]]
+    surface = split_node(ftet[surf_idx][:, None], loc[fj[surf_idx]], t)
     return CohesiveTopology(
         X=X,
-        tets=np.arange(4 * t, dtype=np.int64).reshape(t, 4),
+        tets=split_tets(t),
         orig=orig,
         split=True,
         iface=iface,

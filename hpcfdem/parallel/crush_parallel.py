@@ -37,7 +37,7 @@ import numpy as np
 from ..fdem.energy import EnergyLedger
 from ..fdem.solver import crush_result, prepare_mesh
 from ..fdem.state import build_state, state_bytes
-from ..meshing.cohesive import split_for_cohesion
+from ..meshing.cohesive import split_for_cohesion, split_tets
 from .dd_stepper import ParallelStepper
 from .domain import build_domain
 from .partition import partition_tets
@@ -64,7 +64,7 @@ def build_parallel_stepper(comm, scene, mesh=None, method: str = "metis"):
     topo = split_for_cohesion(tm)
     gstate = build_state(topo, scene.material, scene.cohesive, scene.platens)
     if rank == 0:
-        centroids = gstate.X.reshape(-1, 4, 3).mean(axis=1)
+        centroids = gstate.X[gstate.tets].mean(axis=1)
         part, stats = partition_tets(gstate.n_tets, gstate.iface_tets, comm.Get_size(),
                                      centroids=centroids, method=method)
     else:
@@ -233,7 +233,7 @@ def gather_state(stepper: ParallelStepper, root: int = 0):
     if stepper.comm.Get_rank() != root:
         return None
     d = stepper.dom
-    tets = 4 * np.arange(d.n_tets, dtype=np.int64)[:, None] + np.arange(4, dtype=np.int64)
+    tets = split_tets(d.n_tets)
     return SimpleNamespace(x=x, X=X, tets=tets, vol=vol, dmg=dmg,
                            iface_tets=d.iface_tets_global, n_tets=d.n_tets,
                            n_nodes=d.n_nodes, n_interfaces=d.n_interfaces)
@@ -315,7 +315,7 @@ def write_fields(comm, path: Path, stepper: ParallelStepper, result) -> Path:
     """Write the fields collectively: ``path/fields.h5`` (parallel HDF5) + ``fields.xdmf``.
 
     Datasets: ``nodes`` (n, 3) final positions [m] and ``tets`` (t, 4) connectivity of the
-    split mesh (node 4k + j), ``damage`` (i, 3), ``fragment`` (t,), ``von_mises_peak``
+    split mesh (node j·t + k), ``damage`` (i, 3), ``fragment`` (t,), ``von_mises_peak``
     (t,) [Pa]. Every rank writes its owned node rows and its tets; rank 0 writes the
     interface and fragment rows it holds from the gathers, and the XDMF.
     """
@@ -339,10 +339,12 @@ def write_fields(comm, path: Path, stepper: ParallelStepper, result) -> Path:
         starts = np.concatenate([[0], brk])
         ends = np.concatenate([brk, [tets.shape[0]]])
         x = stepper.state.x
+        nt, t_l = d.n_tets, tets.shape[0]
         for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
             t0, t1 = int(tets[a]), int(tets[b - 1]) + 1
-            xs[4 * t0: 4 * t1] = x[4 * a: 4 * b]
-            ts[t0:t1] = (4 * np.arange(t0, t1)[:, None] + np.arange(4)[None, :])
+            for j in range(4):  # vertex-major split numbering: node j·t + k
+                xs[j * nt + t0: j * nt + t1] = x[j * t_l + a: j * t_l + b]
+            ts[t0:t1] = np.arange(4)[None, :] * nt + np.arange(t0, t1)[:, None]
             vs[t0:t1] = vm_local[a:b]
         if rank == 0 and result is not None:
             ds[:] = result.damage

@@ -422,9 +422,9 @@ class ParallelStepper(Stepper):
         fc = np.searchsorted(cnodes, faces)
         nc = cnodes.shape[0]
         xc = np.zeros((nc, 3))
-        owner = d.part[cnodes // 4]
+        owner = d.part[cnodes % d.n_tets]
         self._allgatherv_rows(owner, cnodes, xc, np.arange(nc, dtype=np.int64))
-        node_frag = self._frag[cnodes // 4]
+        node_frag = self._frag[cnodes % d.n_tets]
         margin = 0.25 * self.h_median
         ext = xc[fc].max(axis=1) - xc[fc].min(axis=1)
         cell = float(ext.max()) + 2.0 * margin

@@ -3,7 +3,7 @@ rank's tets, in the local numbering of its halo plan.
 
 Local numbering (see :mod:`hpcfdem.parallel.halo_plan`)::
 
-    nodes  [0 .. n_owned)            owned split nodes: 4·p + j is vertex j of local tet p
+    nodes  [0 .. n_owned)            owned split nodes: j·t_l + p is vertex j of local tet p
            [n_owned .. n_owned + g)  ghosts (remote side of halo-compute interfaces),
                                      grouped by neighbour rank, ascending global id
     slots  [0 .. q)                  every interface touching a local tet, ascending global id
@@ -13,7 +13,7 @@ per-node value (geometry, penalties, masses) is bit-identical to the 1-rank run:
 
     x, v, f, X, mass, orig      rows ``plan.nodes`` of the global arrays
     inv_m                       1/m on owned nodes, 0 on ghosts (the leapfrog skips them)
-    tets, shared                (t_l, 4) = 4·p + j (local split nodes), False
+    tets, shared                (t_l, 4) = j·t_l + p (local split nodes), False
     bmat, vol                   rows ``plan.tets``
     iface                       (q, 6) ``plan.iface_local`` (−1: not held here)
     iface_tets, ids             global tets and global id of every slot
@@ -43,6 +43,7 @@ import numpy as np
 from ..errors import ParallelError
 from ..fdem.state import State
 from ..fdem.timestep import tet_omega
+from ..meshing.cohesive import split_tets
 from .halo_plan import HaloPlan, build_plan
 
 
@@ -96,8 +97,8 @@ class LocalDomain:
     def local_of(self, gnodes: np.ndarray) -> np.ndarray:
         """Local id of global split nodes owned by this rank (−1 where not owned)."""
         g = np.asarray(gnodes, np.int64)
-        p = self.tet_pos[g // 4]
-        return np.where(p >= 0, 4 * p + g % 4, -1)
+        p = self.tet_pos[g % self.n_tets]
+        return np.where(p >= 0, (g // self.n_tets) * self.plan.tets.shape[0] + p, -1)
 
 
 def build_domain(gstate: State, topo, part: np.ndarray, rank: int,
@@ -127,18 +128,22 @@ def build_domain(gstate: State, topo, part: np.ndarray, rank: int,
     tet_pos[plan.tets] = np.arange(plan.tets.shape[0])
 
     t_l = plan.tets.shape[0]
-    local_tets = 4 * np.arange(t_l, dtype=np.int64)[:, None] + np.arange(4, dtype=np.int64)
+    local_tets = split_tets(t_l)
+
+    def to_local(g):  # owned global split nodes → local j·t_l + position
+        return (g // nt) * t_l + tet_pos[g % nt]
+
     inv_m = np.zeros(nodes.shape[0])
     inv_m[:n_owned] = gstate.inv_m[nodes[:n_owned]]
     # boundary faces of local tets, in the serial order
     smask = part[topo.surface_tet] == rank
     sg = topo.surface[smask]
     s_tet = tet_pos[topo.surface_tet[smask]]
-    surface = 4 * tet_pos[sg // 4] + sg % 4
+    surface = to_local(sg)
     # owned surface nodes, ascending global id (= ascending local id for owned nodes)
-    own_s = part[gstate.snodes // 4] == rank
+    own_s = part[gstate.snodes % nt] == rank
     sn_g = gstate.snodes[own_s]
-    snodes = 4 * tet_pos[sn_g // 4] + sn_g % 4
+    snodes = to_local(sn_g)
 
     if gstate.n_interfaces:
         iface_mass = gstate.mass[gstate.iface[need]]

@@ -111,7 +111,8 @@ def build_plan(
     iface = np.asarray(iface, dtype=np.int64)
     iface_tets = np.asarray(iface_tets, dtype=np.int64)
     tets = np.flatnonzero(part == rank).astype(np.int64)
-    owned = (4 * tets[:, None] + np.arange(4)[None, :]).ravel()
+    # owned split nodes in local order j·t_l + p (vertex-major, as the serial numbering)
+    owned = (np.arange(4, dtype=np.int64)[:, None] * n_tets + tets[None, :]).ravel()
     n_owned = owned.shape[0]
     pa, pb = part[iface_tets[:, 0]], part[iface_tets[:, 1]]
     owner = halo_owner(iface_tets, part)
@@ -134,13 +135,15 @@ def build_plan(
     ghost_nodes = np.concatenate(ghosts) if ghosts else np.zeros(0, np.int64)
     nodes = np.concatenate([owned, ghost_nodes]).astype(np.int64)
 
-    # global node → local index (owned nodes are 4·position + j; ghosts by search)
+    # global node → local index (owned nodes are j·t_l + position; ghosts by search)
     tet_pos = np.full(n_tets, -1, dtype=np.int64)
     tet_pos[tets] = np.arange(tets.shape[0])
 
+    t_l = tets.shape[0]
+
     def local_of(gnodes: np.ndarray) -> np.ndarray:
-        t = gnodes // 4
-        return np.where(tet_pos[t] >= 0, 4 * tet_pos[t] + gnodes % 4, -1)
+        p = tet_pos[gnodes % n_tets]
+        return np.where(p >= 0, (gnodes // n_tets) * t_l + p, -1)
 
     iface_local = np.full((need.shape[0], 6), -1, dtype=np.int64)
     mine_side = np.where((n_a == rank)[:, None], iface[need, :3], iface[need, 3:])

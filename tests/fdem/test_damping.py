@@ -64,7 +64,7 @@ def test_coefficient_and_labels():
     sc = load_scene(None, [])
     c = damping_coefficient(0.5, sc.material, 1e-3)
     assert np.isclose(c, np.pi * np.sqrt(sc.material.E / sc.material.rho) / 1e-3)
-    assert node_labels(8, np.array([3, 5]), True).tolist() == [3] * 4 + [5] * 4
+    assert node_labels(8, np.array([3, 5]), True).tolist() == [3, 5] * 4  # node j·t + k
     assert node_labels(5, None, True).tolist() == [0] * 5
 
 

@@ -91,3 +91,27 @@ def test_stop_when_the_force_falls_below_a_fraction_of_the_peak(mesh):
     f = r.curve["force_top_N"]
     assert r.summary["steps"] < 10001  # stopped before the travel limit
     assert f[-1] < 0.2 * f.max() and int(np.argmax(f)) < f.size - 1
+
+
+def test_split_interface_path_equals_the_full_law_on_every_interface(mesh):
+    """Linear pairs + active interfaces (the default step) against the full law on every
+    interface: the same curve and damage to round-off through initiation and softening."""
+    from hpcfdem.fdem.solver import Stepper
+
+    sc = load_scene(None, ["platens.step_displacement=3e-8", "platens.max_displacement=2.2e-5",
+                           "contact.enabled=false", "cohesive.gc=10"])
+    fast = run(build_stepper(sc, mesh))
+
+    class FullLaw(Stepper):
+        def interface_phase(self, ids=None):
+            super().interface_phase(self.state.ids if ids is None else ids)
+
+    st = build_stepper(sc, mesh)
+    full = run(FullLaw(st.state, sc, st.mesh))
+    pairs = fast.stepper._pairs
+    assert pairs.active.size > 100  # interfaces moved to the full law during the run
+    assert fast.summary["failed_node_pairs"] > 0  # through softening to failure
+    f1, f2 = fast.curve["force_top_N"], full.curve["force_top_N"]
+    np.testing.assert_allclose(f1, f2, rtol=0, atol=1e-9 * f2.max())
+    # softening amplifies the round-off of the summation order: measured ≤ 3e-9 in D
+    np.testing.assert_allclose(fast.damage, full.damage, rtol=0, atol=1e-7)

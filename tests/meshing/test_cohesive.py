@@ -28,11 +28,12 @@ def test_pairs_match_and_normals_point_from_a_to_b(sphere):
     c = split_for_cohesion(sphere)
     a, b = c.iface[:, :3], c.iface[:, 3:]
     assert np.array_equal(c.orig[a], c.orig[b])
-    assert np.array_equal(a // 4, np.repeat(c.iface_tets[:, :1], 3, 1))
-    assert np.array_equal(b // 4, np.repeat(c.iface_tets[:, 1:], 3, 1))
+    t = sphere.n_tets
+    assert np.array_equal(a % t, np.repeat(c.iface_tets[:, :1], 3, 1))
+    assert np.array_equal(b % t, np.repeat(c.iface_tets[:, 1:], 3, 1))
     xa = c.X[a]
     n = np.cross(xa[:, 1] - xa[:, 0], xa[:, 2] - xa[:, 0])
-    cen = c.X.reshape(-1, 4, 3).mean(1)
+    cen = c.X[c.tets].mean(1)
     d = cen[c.iface_tets[:, 1]] - cen[c.iface_tets[:, 0]]
     assert np.all(np.einsum("ij,ij->i", n, d) > 0)
 

@@ -1,10 +1,12 @@
 """One grain domain-decomposed over 2 ranks equals the 1-rank run, through fracture.
 
 Reference: the same code on one rank (``crush_parallel`` on COMM_SELF, rank 0) and the
-serial solver (:func:`hpcfdem.fdem.solver.crush`). Positions, damage and fragments are
-bit-identical (every node gathers its interface forces in global interface order); the
-force curve and the energies differ only by the order of the final per-rank sum, so they
-are compared to 1e-10 relative (measured: ≤ 4e-16 on the curve, ≤ 4e-15 on energies).
+serial solver (:func:`hpcfdem.fdem.solver.crush`). Against the 1-rank run, positions,
+damage and fragments are bit-identical (every node gathers its interface forces in
+global interface order); the force curve and the energies differ only by the order of
+the final per-rank sum, so they are compared to 1e-10 relative (measured: ≤ 4e-16 on the
+curve, ≤ 4e-15 on energies). Against the serial solver (another summation order of the
+interface forces) the curves agree to 1e-9 of the peak up to the peak.
 """
 
 import numpy as np
@@ -60,6 +62,14 @@ def _assert_equal_runs(two, one):
     assert two.summary["halo_bytes_per_step"] > 0
 
 
+def _assert_serial_matches(one, serial):
+    """The serial curve equals the 1-rank one to 1e-9 of the peak up to the peak."""
+    f1, fs = one.curve["force_top_N"], serial.curve["force_top_N"]
+    assert f1.shape == fs.shape
+    ip = int(np.argmax(fs)) + 1
+    np.testing.assert_allclose(f1[:ip], fs[:ip], rtol=0, atol=1e-9 * fs.max())
+
+
 def test_two_ranks_equal_one_rank_through_fracture(comm, repo_root):
     out = _runs(comm, repo_root, FRACTURE)
     if out is None:
@@ -70,15 +80,18 @@ def test_two_ranks_equal_one_rank_through_fracture(comm, repo_root):
     ftop = one.curve["force_top_N"]
     assert ftop[-1] < 0.5 * ftop.max()  # past the peak
     _assert_equal_runs(two, one)
-    # and the 1-rank run is the serial solver's run
-    np.testing.assert_allclose(one.curve["force_top_N"], serial.curve["force_top_N"],
-                               rtol=0, atol=1e-10 * ftop.max())
-    np.testing.assert_array_equal(one.fragments, serial.fragments)
-    # the parallel summary carries every figure of the serial one, with the same values
+    # and the 1-rank run is the serial solver's run. The serial step sums the interface
+    # forces in another order (linear pairs first, issue 10), so the two agree to round-off
+    # up to the peak (measured 1e-11 of the peak) and then part as any fragmenting run
+    # does under round-off (chaotic crack branching; the serial run with the old
+    # per-interface kernel parts from the new one the same way after the peak)
+    _assert_serial_matches(one, serial)
     assert set(serial.summary) <= set(one.summary)
-    for k in ("peak_force_N", "peak_force_mean_N", "initial_stiffness_N_per_m",
-              "n_fragments", "failed_interfaces", "steps", "dt_s"):
-        assert two.summary[k] == pytest.approx(serial.summary[k], rel=1e-10), k
+    for k in ("peak_force_N", "peak_force_mean_N", "initial_stiffness_N_per_m", "dt_s"):
+        assert two.summary[k] == pytest.approx(serial.summary[k], rel=1e-8), k
+    assert two.summary["steps"] == serial.summary["steps"]
+    for k in ("n_fragments", "failed_interfaces"):
+        assert two.summary[k] == pytest.approx(serial.summary[k], rel=0.05), k
     assert two.summary["dt_constraint"] == serial.summary["dt_constraint"]
     assert two.summary["cohesive_law"] == serial.summary["cohesive_law"]
 
@@ -112,8 +125,7 @@ def test_two_ranks_equal_one_rank_with_fragment_contact(comm, repo_root):
     assert two.summary["contact_on_step"] == on
     assert two.summary["contact_bytes_sent"] > 0
     _assert_equal_runs(two, one)
-    np.testing.assert_allclose(one.curve["force_top_N"], serial.curve["force_top_N"],
-                               rtol=0, atol=1e-10 * np.abs(serial.curve["force_top_N"]).max())
+    _assert_serial_matches(one, serial)
 
 
 def test_crush_cli_writes_serial_outputs_and_parallel_fields(comm, shared_tmp, repo_root,
@@ -154,7 +166,9 @@ def test_crush_cli_writes_serial_outputs_and_parallel_fields(comm, shared_tmp, r
         assert nodes.shape == (4 * summary["tets"], 3) and np.isfinite(nodes).all()
         # every rank wrote its rows: no node left at the zero fill
         assert np.all(np.abs(nodes).sum(axis=1) > 0)
-        np.testing.assert_array_equal(h["tets"][...].ravel(), np.arange(nodes.shape[0]))
+        t = summary["tets"]  # split numbering: node j·t + k is vertex j of tet k
+        np.testing.assert_array_equal(h["tets"][...], np.arange(4)[None, :] * t
+                                      + np.arange(t)[:, None])
         np.testing.assert_array_equal(h["damage"][...], c["damage"][...])
         np.testing.assert_array_equal(h["von_mises_peak"][...], c["von_mises_peak_Pa"][...])
         assert np.all(h["von_mises"][...] > 0)
@@ -188,12 +202,12 @@ def test_replicated_fragment_contact_equals_serial_across_the_partition(comm, re
 
     def cut_state():
         gs = build_state(topo, scene.material, scene.cohesive, scene.platens)
-        zc = gs.X.reshape(-1, 4, 3)[:, :, 2].mean(axis=1)
+        zc = gs.X[gs.tets][:, :, 2].mean(axis=1)
         up = zc > np.median(zc)
         cut = up[gs.iface_tets[:, 0]] != up[gs.iface_tets[:, 1]]
         gs.dmg[cut] = 1.0
         h = float(np.ptp(gs.X[:, 2]))
-        move = np.repeat(up, 4)
+        move = np.tile(up, 4)  # node j·t + k belongs to tet k
         gs.x[move] += np.array([0.06, 0.035, -0.004]) * h  # slide half an edge, press
         return gs, int(cut.sum()), up
 

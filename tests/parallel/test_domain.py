@@ -31,7 +31,7 @@ def grain(repo_root):
     h = float(np.ptp(gs.X[:, 2]))
     # large strains on every third tet (the full law), tiny ones elsewhere: interfaces
     # between two quiet, intact tets take the kernel's fast path
-    amp = np.where((np.arange(gs.n_nodes) // 4) % 3 == 0, 2e-3, 1e-9) * h
+    amp = np.where((np.arange(gs.n_nodes) % gs.n_tets) % 3 == 0, 2e-3, 1e-9) * h
     gs.x += amp[:, None] * rng.standard_normal(gs.x.shape)
     gs.v += 0.5 * rng.standard_normal(gs.v.shape)
     gs.dmg[:] = np.where(rng.random(gs.dmg.shape) < 0.1, rng.random(gs.dmg.shape), 0.0)

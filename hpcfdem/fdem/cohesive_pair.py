@@ -1,0 +1,163 @@
+r"""The bilinear cohesive law of one node pair, as inlined numba functions.
+
+One definition of the physics for every interface kernel: the serial scatter
+(:mod:`hpcfdem.fdem.kernels_cohesive`), the per-slot kernel of the domain-decomposed step
+(:mod:`hpcfdem.fdem.kernels_gather`) and the per-pair kernel of newly active pairs
+(:func:`hpcfdem.fdem.kernels_cohesive.pair_list_forces`). ``inline="always"`` makes numba
+paste them into each caller at its IR level, so the kernels keep their speed (measured on
+sphere_5120: the same 2.9 ms for the interface phase before and after folding). The law
+is documented in :mod:`hpcfdem.fdem.kernels_cohesive`.
+
+Public
+------
+shear_frame(x, a0, a1, a2, b0, b1, b2) -> (nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z)
+pair_law(x, na, nb, frame..., K, w, area_i, inv_sn, inv_t1, inv_t2, gc, mu_f, dmg, slip,
+         i, k) -> (carries, tx, ty, tz, e_el, d_frac, d_fric, n_failed)
+add_pair_force(f, na, nb, fx, fy, fz)   f[na] += (fx, fy, fz), f[nb] −= the same
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def shear_frame(x, a0, a1, a2, b0, b1, b2):
+    """Unit normal n (A → B) of the current mid-plane and the shear frame (t1, t2).
+
+    x : (n, 3) positions [m]; a_k, b_k the node ids of the two faces. t1 is global x
+    projected on the face (global z when |n·x| ≥ 0.99), t2 = n × t1: a function of n only,
+    so the law depends neither on the node order nor on which tet is A.
+    """
+    ex = 0.5 * (x[a1, 0] + x[b1, 0] - x[a0, 0] - x[b0, 0])
+    ey = 0.5 * (x[a1, 1] + x[b1, 1] - x[a0, 1] - x[b0, 1])
+    ez = 0.5 * (x[a1, 2] + x[b1, 2] - x[a0, 2] - x[b0, 2])
+    gx = 0.5 * (x[a2, 0] + x[b2, 0] - x[a0, 0] - x[b0, 0])
+    gy = 0.5 * (x[a2, 1] + x[b2, 1] - x[a0, 1] - x[b0, 1])
+    gz = 0.5 * (x[a2, 2] + x[b2, 2] - x[a0, 2] - x[b0, 2])
+    nx = ey * gz - ez * gy
+    ny = ez * gx - ex * gz
+    nz = ex * gy - ey * gx
+    inv = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
+    nx *= inv
+    ny *= inv
+    nz *= inv
+    if abs(nx) < 0.99:
+        inv = 1.0 / math.sqrt(1.0 - nx * nx)
+        t1x = (1.0 - nx * nx) * inv
+        t1y = -nx * ny * inv
+        t1z = -nx * nz * inv
+    else:
+        inv = 1.0 / math.sqrt(1.0 - nz * nz)
+        t1x = -nz * nx * inv
+        t1y = -nz * ny * inv
+        t1z = (1.0 - nz * nz) * inv
+    t2x = ny * t1z - nz * t1y
+    t2y = nz * t1x - nx * t1z
+    t2z = nx * t1y - ny * t1x
+    return nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def pair_law(x, na, nb, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area_i, inv_sn,
+             inv_t1, inv_t2, gc, mu_f, dmg, slip, i, k):
+    """Traction of node pair k of interface i (nodes na on side A, nb on side B) at the
+    opening Δ = x[nb] − x[na] [m]; x : (n, 3) positions [m].
+
+    K penalty [Pa/m]; w = A₀/3 the pair's area weight [m²]; area_i = A₀ [m²]; inv_* the
+    inverse strengths [1/Pa]; gc [J/m²]; mu_f friction coefficient; dmg (i, 3) and slip
+    (i, 3, 2) [m] are updated in place (damage irreversible).
+
+    Returns
+    -------
+    (carries: False when a failed pair has left its partner (no force), tx, ty, tz the
+     traction on side A [Pa] (side B gets −t), elastic energy [J], fracture dissipation
+     [J], friction dissipation [J], 1 if the pair reached D = 1 now else 0)
+    """
+    dx = x[nb, 0] - x[na, 0]
+    dy = x[nb, 1] - x[na, 1]
+    dz = x[nb, 2] - x[na, 2]
+    dn = dx * nx + dy * ny + dz * nz
+    d1 = dx * t1x + dy * t1y + dz * t1z
+    d2 = dx * t2x + dy * t2y + dz * t2z
+    dnp = dn if dn > 0.0 else 0.0
+    D = dmg[i, k]
+    a1r = abs(d1)
+    a2r = abs(d2)
+    r = dnp * inv_sn
+    if a1r * inv_t1 > r:
+        r = a1r * inv_t1
+    if a2r * inv_t2 > r:
+        r = a2r * inv_t2
+    r *= K
+    sq = dnp * dnp + d1 * d1 + d2 * d2
+    e_el = 0.0
+    d_frac = 0.0
+    d_fric = 0.0
+    n_failed = 0
+    if D < 1.0 and r > 1.0:
+        dm = math.sqrt(sq)
+        dm0 = dm / r
+        dmf = 2.0 * gc / (K * dm0)
+        Dt = dmf * (dm - dm0) / (dm * (dmf - dm0))
+        if Dt > 1.0:
+            Dt = 1.0
+        if Dt > D:
+            d_frac = w * 0.5 * K * sq * (Dt - D)
+            if Dt >= 1.0:
+                n_failed = 1
+            D = Dt
+            dmg[i, k] = D
+    if D >= 1.0 and (d1 * d1 + d2 * d2 > area_i or dn * dn > area_i):
+        # a failed pair slid or flew further apart than the face size: it no longer faces
+        # its partner, fragment contact (node-to-face) takes over
+        slip[i, k, 0] = d1
+        slip[i, k, 1] = d2
+        return False, 0.0, 0.0, 0.0, 0.0, d_frac, 0.0, n_failed
+    soft = (1.0 - D) * K
+    tn = soft * dn if dn > 0.0 else K * dn
+    t1 = soft * d1
+    t2 = soft * d2
+    tx = tn * nx + t1 * t1x + t2 * t2x
+    ty = tn * ny + t1 * t1y + t2 * t2y
+    tz = tn * nz + t1 * t1z + t2 * t2z
+    if dn < 0.0 and D > 0.0 and mu_f > 0.0:
+        # friction on the damaged fraction D: a tangential spring K about the accumulated
+        # slip, capped at μ|tn| (Alfano & Sacco 2006)
+        g1 = d1 - slip[i, k, 0]
+        g2 = d2 - slip[i, k, 1]
+        cap = mu_f * (-tn)
+        mag = K * math.sqrt(g1 * g1 + g2 * g2)
+        if mag > cap:
+            sc = cap / mag
+            d_fric = D * w * cap * (mag - cap) / K
+            g1 *= sc
+            g2 *= sc
+            slip[i, k, 0] = d1 - g1
+            slip[i, k, 1] = d2 - g2
+        tx += D * K * (g1 * t1x + g2 * t2x)
+        ty += D * K * (g1 * t1y + g2 * t2y)
+        tz += D * K * (g1 * t1z + g2 * t2z)
+        e_el = w * 0.5 * (K * dn * dn + soft * (d1 * d1 + d2 * d2) + D * K * (g1 * g1 + g2 * g2))
+    else:
+        if D > 0.0:  # open (or frictionless): the friction spring is unstretched
+            slip[i, k, 0] = d1
+            slip[i, k, 1] = d2
+        if dn < 0.0:
+            e_el = w * 0.5 * (K * dn * dn + soft * (d1 * d1 + d2 * d2))
+        else:
+            e_el = w * 0.5 * soft * sq
+    return True, tx, ty, tz, e_el, d_frac, d_fric, n_failed
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def add_pair_force(f, na, nb, fx, fy, fz):
+    """f[na] += (fx, fy, fz) and f[nb] −= (fx, fy, fz) [N]; f : (n, 3)."""
+    f[na, 0] += fx
+    f[na, 1] += fy
+    f[na, 2] += fz
+    f[nb, 0] -= fx
+    f[nb, 1] -= fy
+    f[nb, 2] -= fz
