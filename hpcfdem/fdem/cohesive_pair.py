@@ -4,9 +4,8 @@ One definition of the physics for every interface kernel: the serial scatter
 (:mod:`hpcfdem.fdem.kernels_cohesive`), the per-slot kernel of the domain-decomposed step
 (:mod:`hpcfdem.fdem.kernels_gather`) and the per-pair kernel of newly active pairs
 (:func:`hpcfdem.fdem.kernels_cohesive.pair_list_forces`). ``inline="always"`` makes numba
-paste them into each caller at its IR level, so the kernels keep their speed (measured on
-sphere_5120: the same 2.9 ms for the interface phase before and after folding). The law
-is documented in :mod:`hpcfdem.fdem.kernels_cohesive`.
+paste them into each caller at its IR level (a plain numba call of this size is not
+inlined by LLVM). The law is documented in :mod:`hpcfdem.fdem.kernels_cohesive`.
 
 Public
 ------

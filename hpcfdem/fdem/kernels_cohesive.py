@@ -139,51 +139,55 @@ def interface_forces(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2, 
 
 
 @njit(cache=True, fastmath=True)
-def linear_pair_forces(x, pa, pb, wk, lim, f, viol):
+def linear_pair_forces(x, ia, ib, wk, lim, f, viol):
     """Forces of the node pairs of intact interfaces in their linear range, pair by pair.
 
     A pair of an intact interface (D = 0) with K|Δ| ≤ min(σn, τ1, τ2) cannot initiate
     damage (r ≤ K|Δ|/σ_min ≤ 1) and its traction is K Δ in every direction, compression
     included: no frame, no square root, and each pair decides on its own (the per-interface
     fast path of :func:`interface_forces` needs all three). A pair outside that range is
-    flagged in ``viol`` and left to the full law (:func:`pair_list_forces`); a pair with
-    lim < 0 belongs to an active interface that the full law computes.
+    flagged in ``viol`` and left to the full law (:func:`pair_list_forces`); an interface
+    with lim < 0 is *active*: the full law computes all its pairs.
 
     Parameters
     ----------
     x : (3, n) C-contiguous positions [m] (``state.x.T``)
-    pa, pb : (p,) int node ids of each pair (side A, side B), p = 3 × interfaces
-    wk : (p,) A₀/3 · K [N/m];  lim : (p,) (σ_min / K)² [m²], or −1 for an active pair
+    ia, ib : (i, 3) int node ids of the pairs (side A, side B) of every interface
+    wk : (i,) A₀/3 · K [N/m];  lim : (i,) (σ_min / K)² [m²], or −1 for an active interface
     f : (3, n) forces, accumulated [N] (``state.f.T``)
-    viol : (p,) uint8, set to 1 for each pair that left the linear range (not cleared)
+    viol : (i,) uint8, bit k set for pair k out of the linear range (not cleared here)
 
     Returns
     -------
-    (elastic energy of the linear pairs [J], number of pairs flagged)
+    (elastic energy of the linear pairs [J], number of interfaces flagged)
     """
     e = 0.0
     nv = 0
-    for q in range(pa.shape[0]):
-        lq = lim[q]
+    for i in range(ia.shape[0]):
+        lq = lim[i]
         if lq < 0.0:
             continue
-        a = pa[q]
-        b = pb[q]
-        dx = x[0, b] - x[0, a]
-        dy = x[1, b] - x[1, a]
-        dz = x[2, b] - x[2, a]
-        s2 = dx * dx + dy * dy + dz * dz
-        if s2 <= lq:
-            w = wk[q]
-            e += 0.5 * w * s2
-            f[0, a] += w * dx
-            f[1, a] += w * dy
-            f[2, a] += w * dz
-            f[0, b] -= w * dx
-            f[1, b] -= w * dy
-            f[2, b] -= w * dz
-        else:
-            viol[q] = 1
+        w = wk[i]
+        bits = 0
+        for k in range(3):
+            a = ia[i, k]
+            b = ib[i, k]
+            dx = x[0, b] - x[0, a]
+            dy = x[1, b] - x[1, a]
+            dz = x[2, b] - x[2, a]
+            s2 = dx * dx + dy * dy + dz * dz
+            if s2 <= lq:
+                e += 0.5 * w * s2
+                f[0, a] += w * dx
+                f[1, a] += w * dy
+                f[2, a] += w * dz
+                f[0, b] -= w * dx
+                f[1, b] -= w * dy
+                f[2, b] -= w * dz
+            else:
+                bits |= 1 << k
+        if bits:
+            viol[i] = bits
             nv += 1
     return e, nv
 

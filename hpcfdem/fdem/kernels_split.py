@@ -245,3 +245,4 @@ def leapfrog_split(x, v, f, inv_m, dt, alpha):
         h2 = 0.5 * (vo2 + vn2)
         dd += alpha * m * (h0 * h0 + h1 * h1 + h2 * h2) * dt
     return ke, dd
+

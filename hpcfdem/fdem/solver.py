@@ -74,33 +74,42 @@ def prepare_mesh(scene: Scene, mesh=None) -> TetMesh:
 
 
 class PairTable:
-    """The node pairs of the interfaces for the split interface phase (issue 10).
+    """The interfaces of the split interface phase, as flat arrays (issue 10).
 
-    a, b : (p,) int32 node ids (side A, side B) of pair q = 3 i + k; wk : (p,) A₀/3 · K
-    [N/m]; lim : (p,) (σ_min/K)² [m²], −1 once the interface is *active* (computed by the
-    full law every step from then on: it has damage, or one of its pairs once left the
-    linear range); viol : (p,) uint8 flags of the linear kernel; active : (a,) sorted
-    active interface ids.
+    ia, ib : (i, 3) int32 node ids of side A and side B; wk : (i,) A₀/3 · K [N/m];
+    lim : (i,) (σ_min/K)² [m²], −1 once the interface is *active* (computed by the full
+    law every step from then on: it has damage, or one of its pairs once left the linear
+    range); viol : (i,) uint8 bit masks of the pairs the linear kernel handed over;
+    active : (a,) sorted active interface ids.
     """
 
     def __init__(self, state: State, cohesive):
         smin = min(cohesive.sigma_n, cohesive.tau_1, cohesive.tau_2)
-        self.a = np.ascontiguousarray(state.iface[:, :3].ravel(), np.int32)
-        self.b = np.ascontiguousarray(state.iface[:, 3:].ravel(), np.int32)
-        self.wk = np.repeat(state.area / 3.0 * state.stiff, 3)
-        self.lim = np.repeat((smin / state.stiff) ** 2, 3)
-        self.viol = np.zeros(self.a.shape[0], np.uint8)
+        self.ia = np.ascontiguousarray(state.iface[:, :3], np.int32)
+        self.ib = np.ascontiguousarray(state.iface[:, 3:], np.int32)
+        self.wk = state.area / 3.0 * state.stiff
+        self.lim = (smin / state.stiff) ** 2
+        self.viol = np.zeros(state.n_interfaces, np.uint8)
         self.active = np.zeros(0, np.int64)
         self.activate(np.flatnonzero(np.any(state.dmg > 0.0, axis=1)))
 
     def activate(self, ids: np.ndarray) -> None:
         """Move interfaces ``ids`` to the full law for good."""
         if ids.size:
-            self.lim[(3 * ids[:, None] + np.arange(3)).ravel()] = -1.0
+            self.lim[ids] = -1.0
             self.active = np.union1d(self.active, ids)
 
+    def handed_over(self) -> tuple[np.ndarray, np.ndarray]:
+        """(interfaces flagged by the linear kernel, their flagged pairs 3 i + k, sorted);
+        clears the flags."""
+        q = np.flatnonzero(self.viol)
+        bits = self.viol[q]
+        pairs = np.sort(np.concatenate([3 * q[(bits >> k) & 1 == 1] + k for k in range(3)]))
+        self.viol[q] = 0
+        return q, pairs.astype(np.int64)
+
     def nbytes(self) -> int:
-        return int(self.a.nbytes + self.b.nbytes + self.wk.nbytes + self.lim.nbytes
+        return int(self.ia.nbytes + self.ib.nbytes + self.wk.nbytes + self.lim.nbytes
                    + self.viol.nbytes + self.active.nbytes)
 
 
@@ -203,16 +212,16 @@ class Stepper:
 
     def _interfaces_split(self):
         """Every interface in two kernels: intact pairs in their linear range pair by pair
-        (:func:`linear_pair_forces`, a stream over 3i pairs), the *active* interfaces and
+        (:func:`linear_pair_forces`, a stream over the interfaces), the *active* interfaces and
         the pairs that just left the linear range by the full law. The same forces as
         the full law on every interface, to round-off (K Δ against its decomposition in
-        the frame); measured on sphere_5120: 2.9 ms → 1.2 ms for the interface phase."""
+        the frame); figures in docs/performance.md."""
         s = self.state
         c = self.scene.cohesive
         if self._pairs is None:
             self._pairs = PairTable(s, c)
         pt = self._pairs
-        e, nv = linear_pair_forces(s.x.T, pt.a, pt.b, pt.wk, pt.lim, s.f.T, pt.viol)
+        e, nv = linear_pair_forces(s.x.T, pt.ia, pt.ib, pt.wk, pt.lim, s.f.T, pt.viol)
         dfr = dfc = 0.0
         newf = 0
         args = (c.sigma_n, c.tau_1, c.tau_2, c.gc, c.friction, s.dmg, s.slip, s.f)
@@ -221,14 +230,14 @@ class Stepper:
                                                   s.frame_cs, *args)
             e += e2
         if nv:
-            q = np.flatnonzero(pt.viol).astype(np.int64)
-            pt.viol[q] = 0
-            e3, dfr3, dfc3, newf3 = pair_list_forces(s.x, s.iface, q, s.area, s.stiff, *args)
+            flagged, pairs = pt.handed_over()
+            e3, dfr3, dfc3, newf3 = pair_list_forces(s.x, s.iface, pairs, s.area, s.stiff,
+                                                     *args)
             e += e3
             dfr += dfr3
             dfc += dfc3
             newf += newf3
-            pt.activate(np.unique(q // 3))
+            pt.activate(flagged)
         return e, dfr, dfc, newf
 
     def platen_phase(self) -> None:
