@@ -2,7 +2,9 @@
 
 Builds the cohesive sphere (interfaces on every internal face, platen contact), compiles
 and warms up the kernels, then times ``--steps`` steps twice: once plain (the figure) and
-once with per-phase timers (where the time goes). Prints one JSON object. On a shared
+once with per-phase timers (where the time goes). Prints one JSON object, with the
+modelled bytes per step and the fraction of the STREAM triad bandwidth (measured in the
+same run) the step achieves (:mod:`hpcfdem.bench.traffic`). On a shared
 machine ``cpu_s_per_step`` (process CPU time) and ``load_average_1min`` say how much of
 ``s_per_step`` (wall time, the figure) other jobs took.
 """
@@ -97,6 +99,12 @@ def run_bench(args) -> int:
     s = st.state
     s_per_step = wall / n
     fast = _fast_path_share(s, scene.cohesive)
+    from .traffic import step_bytes, triad_bandwidth
+
+    pairs = getattr(st, "_pairs", None)
+    traffic = step_bytes(s, 0 if pairs is None else int(pairs.active.size))
+    rss_peak = peak_rss_mb()  # before the triad arrays (192 MB) raise it
+    triad = triad_bandwidth()
     out = {
         "bench": "fdem",
         "mesh": str(args.mesh),
@@ -113,6 +121,12 @@ def run_bench(args) -> int:
         "phase_cpu_s_per_step": phases,
         "phase_fraction": {k: v / sum(phases.values()) for k, v in phases.items()},
         "interface_fast_path_share": fast,
+        "interfaces_active": 0 if pairs is None else int(pairs.active.size),
+        "bytes_per_step": traffic["total"],
+        "bytes_per_step_by_phase": traffic,
+        "triad_bandwidth_gb_per_s": triad / 1e9,
+        "bandwidth_fraction": traffic["total"] / s_per_step / triad,
+        "s_per_step_at_triad_bandwidth": traffic["total"] / triad,
         "disp_at_timing_m": st.disp,
         "platen_force_N": st.f_top,
         "dt_s": st.dt,
@@ -121,9 +135,9 @@ def run_bench(args) -> int:
         "warmup_s_incl_compile": warm_s,
         "state_mb": state_bytes(s) / 2**20,
         "state_bytes_per_tet": state_bytes(s) / s.n_tets,
-        "peak_rss_mb": peak_rss_mb(),
+        "peak_rss_mb": rss_peak,
         "baseline_rss_mb": rss0,
-        "rss_above_baseline_bytes_per_tet": (peak_rss_mb() - rss0) * 2**20 / s.n_tets,
+        "rss_above_baseline_bytes_per_tet": (rss_peak - rss0) * 2**20 / s.n_tets,
         "finite": bool(np.isfinite(s.x).all()),
         "machine": machine_info(),
     }

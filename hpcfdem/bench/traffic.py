@@ -1,0 +1,73 @@
+"""Memory traffic of the explicit step and the machine's streaming bandwidth.
+
+The step is memory-bound once its kernels vectorise (issue 10), so ``hpcfdem bench
+fdem`` reports how close it runs to the bandwidth this core actually sustains, measured
+in the same run.
+
+Public functions
+----------------
+triad_bandwidth(n=2**23, repeats=7) -> float      STREAM triad a = b + s·c [bytes/s]
+step_bytes(state, n_active=0) -> dict              modelled bytes per step by phase
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, fastmath=True)
+def _triad(a, b, c, s):
+    for i in range(a.shape[0]):
+        a[i] = b[i] + s * c[i]
+
+
+def triad_bandwidth(n: int = 2**23, repeats: int = 7) -> float:
+    """Best-of-``repeats`` STREAM triad bandwidth of one core [bytes/s].
+
+    Three float64 arrays of ``n`` elements (default 64 MB each, twice the 32 MB L3 here),
+    counted as STREAM does: 24 bytes per element (read b, c; write a; the write-allocate
+    read is not counted).
+    """
+    a = np.zeros(n)
+    b = np.ones(n)
+    c = np.full(n, 2.0)
+    _triad(a, b, c, 3.0)
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        _triad(a, b, c, 3.0)
+        best = min(best, time.perf_counter() - t0)
+    return 24.0 * n / best
+
+
+def step_bytes(state, n_active: int = 0) -> dict:
+    """Modelled DRAM traffic of one step [bytes], by phase, for a split-mesh State.
+
+    Every array a phase streams is counted once per phase (read, and written where the
+    kernel writes it); node rows gathered through an index are counted once, as if the
+    Morton order kept them in cache between their uses (a lower bound). Per phase:
+
+    * tets: x, v of the 4t nodes (48 B each), bmat + vol (80 B per tet), f written (24 B)
+    * interfaces (linear): 6 int32 ids + K·A/3 + limit (40 B per interface), x read and
+      f read + written once per node (72 B per node)
+    * interfaces (active, full law): 6 int64 ids, area, K, damage, slip, 2 frame doubles
+      (152 B per active interface)
+    * platens: ids, penalty, 2 friction springs per surface node (32 B) plus its x, v, f
+      rows (72 B)
+    * integrate: x, v read + written, f and 1/m read (128 B per node)
+    """
+    nt = state.n_tets
+    nn = state.n_nodes
+    ni = state.n_interfaces
+    ns = int(state.snodes.shape[0])
+    out = {
+        "tets": nt * (4 * 48 + 80 + 4 * 24),
+        "interfaces": (ni * 40 + nn * 72 + n_active * 152) if ni else 0,
+        "platens": ns * (32 + 72),
+        "integrate": nn * 128,
+    }
+    out["total"] = int(sum(out.values()))
+    return out
