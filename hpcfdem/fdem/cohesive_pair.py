@@ -3,7 +3,7 @@ r"""The bilinear cohesive law of one node pair, as inlined numba functions.
 One definition of the physics for every interface kernel: the serial scatter
 (:mod:`hpcfdem.fdem.kernels_cohesive`), the per-slot kernel of the domain-decomposed step
 (:mod:`hpcfdem.fdem.kernels_gather`) and the per-pair kernel of newly active pairs
-(:func:`hpcfdem.fdem.kernels_cohesive.pair_list_forces`). ``inline="always"`` makes numba
+(:func:`hpcfdem.fdem.kernels_gather.pair_list_forces_slots`). ``inline="always"`` makes numba
 paste them into each caller at its IR level (a plain numba call of this size is not
 inlined by LLVM). The law is documented in :mod:`hpcfdem.fdem.kernels_cohesive`.
 

@@ -146,8 +146,9 @@ def linear_pair_forces(x, ia, ib, wk, lim, f, viol):
     damage (r ≤ K|Δ|/σ_min ≤ 1) and its traction is K Δ in every direction, compression
     included: no frame, no square root, and each pair decides on its own (the per-interface
     fast path of :func:`interface_forces` needs all three). A pair outside that range is
-    flagged in ``viol`` and left to the full law (:func:`pair_list_forces`); an interface
-    with lim < 0 is *active*: the full law computes all its pairs.
+    flagged in ``viol`` and left to the full law
+    (:func:`hpcfdem.fdem.kernels_gather.pair_list_forces_slots`); an interface with
+    lim < 0 is *active*: the full law computes all its pairs.
 
     Parameters
     ----------
@@ -190,46 +191,3 @@ def linear_pair_forces(x, ia, ib, wk, lim, f, viol):
             viol[i] = bits
             nv += 1
     return e, nv
-
-
-@njit(cache=True, fastmath=True)
-def pair_list_forces(x, iface, pairs, area, stiff, sig_n, tau_1, tau_2, gc, mu_f, dmg, slip,
-                     f):
-    """Full cohesive law of single node pairs ``pairs`` (pair q is pair q mod 3 of interface
-    q div 3), added into f; damage and slip updated in place.
-
-    The pairs a step hands over from :func:`linear_pair_forces` to the full law: the other
-    pairs of their interfaces were computed linearly in the same step. Arguments as in
-    :func:`interface_forces` (x : (n, 3) positions [m], f : (n, 3) forces [N]).
-
-    Returns
-    -------
-    (elastic energy [J], fracture dissipation [J], friction dissipation [J], pairs that
-     reached D = 1)
-    """
-    e_el = 0.0
-    d_frac = 0.0
-    d_fric = 0.0
-    n_new_failed = 0
-    inv_sn = 1.0 / sig_n
-    inv_t1 = 1.0 / tau_1
-    inv_t2 = 1.0 / tau_2
-    for p in range(pairs.shape[0]):
-        i = pairs[p] // 3
-        k = pairs[p] - 3 * i
-        K = stiff[i]
-        w = area[i] * (1.0 / 3.0)
-        nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z = shear_frame(
-            x, iface[i, 0], iface[i, 1], iface[i, 2], iface[i, 3], iface[i, 4], iface[i, 5])
-        na = iface[i, k]
-        nb = iface[i, 3 + k]
-        carries, tx, ty, tz, e, dfr, dfc, nf = pair_law(
-            x, na, nb, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area[i],
-            inv_sn, inv_t1, inv_t2, gc, mu_f, dmg, slip, i, k)
-        e_el += e
-        d_frac += dfr
-        d_fric += dfc
-        n_new_failed += nf
-        if carries:
-            add_pair_force(f, na, nb, w * tx, w * ty, w * tz)
-    return e_el, d_frac, d_fric, n_new_failed

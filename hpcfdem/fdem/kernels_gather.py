@@ -40,6 +40,8 @@ gather_interface_forces(F, ptr, slot, k, sign, f, nodes)   f[n] += Σ sign·F[sl
 add_rows(f, src, rows)                                f[rows] += src[rows]
 pack_rows / unpack_rows, pack_slots / unpack_slots     message buffers of ghosts and forces
 zero_rows(f, rows), add_mapped(f, src, dst, src_rows)  row helpers of the contact exchange
+linear_pair_forces_slots, pair_list_forces_slots, set_category,
+gather_interface_forces_by_category          the split interface phase on slots (issue 10)
 """
 
 from __future__ import annotations
@@ -230,11 +232,12 @@ def unpack_rows(buf, a, rows):
 
 @njit(cache=True)
 def pack_slots(F, slots, buf):
-    """buf[q] = F[slots[q]] for (q, 3, 3) per-interface forces."""
+    """buf[q] = F[slots[q]] for (q, 3, c) per-interface forces (c = 3, or 4 with the
+    category column of the split phase)."""
     for q in range(slots.shape[0]):
         s = slots[q]
         for a in range(3):
-            for b in range(3):
+            for b in range(F.shape[2]):
                 buf[q, a, b] = F[s, a, b]
 
 
@@ -244,7 +247,7 @@ def unpack_slots(buf, F, slots):
     for q in range(slots.shape[0]):
         s = slots[q]
         for a in range(3):
-            for b in range(3):
+            for b in range(F.shape[2]):
                 F[s, a, b] = buf[q, a, b]
 
 
@@ -267,3 +270,135 @@ def add_mapped(f, src, dst_rows, src_rows):
         f[r, 0] += src[s, 0]
         f[r, 1] += src[s, 1]
         f[r, 2] += src[s, 2]
+
+
+# ---- the split interface phase on slots (issue 10) ------------------------------------
+# The serial step sums the interface forces of a node category by category: linear pairs
+# (0), then active interfaces (1), then pairs handed over to the full law in this step (2),
+# each in ascending interface order. The kernels below deliver with the category in
+# F[slot, k, 3], and the gather adds a node's entries category by category, so a node's
+# sum has that order on every number of ranks (2 ranks equal 1 rank bit for bit).
+
+
+@njit(cache=True, inline="always")
+def _deliver_cat(f, F, direct, i, k, na, nb, wx, wy, wz, cat):
+    """:func:`_deliver` with the category of the entry stored in F[i, k, 3] (where F is
+    written: a pair whose two nodes are direct touches F not at all)."""
+    _deliver(f, F, direct, i, k, na, nb, wx, wy, wz)
+    if not (direct[i, k] and direct[i, 3 + k]):
+        F[i, k, 3] = cat
+
+
+@njit(cache=True, fastmath=True)
+def linear_pair_forces_slots(x, ia, ib, wk, lim, slots, F, direct, f, viol):
+    """:func:`hpcfdem.fdem.kernels_cohesive.linear_pair_forces` on the slots ``slots`` of a
+    rank, delivering like :func:`interface_forces_slots` (category 0).
+
+    x : (n, 3) positions [m] (owned rows, then ghosts); ia, ib : (q, 3) local node ids;
+    wk : (q,) A₀/3·K [N/m]; lim : (q,) (σ_min/K)² [m²] or −1 (active); F : (q, 3, 4);
+    direct : (q, 6) bool; f : (n, 3) [N]; viol : (q,) uint8 bit masks (set, not cleared).
+
+    Returns (elastic energy [J], number of slots flagged).
+    """
+    e = 0.0
+    nv = 0
+    for q in range(slots.shape[0]):
+        i = slots[q]
+        lq = lim[i]
+        if lq < 0.0:
+            continue
+        w = wk[i]
+        bits = 0
+        for k in range(3):
+            a = ia[i, k]
+            b = ib[i, k]
+            dx = x[b, 0] - x[a, 0]
+            dy = x[b, 1] - x[a, 1]
+            dz = x[b, 2] - x[a, 2]
+            s2 = dx * dx + dy * dy + dz * dz
+            if s2 <= lq:
+                e += 0.5 * w * s2
+                _deliver_cat(f, F, direct, i, k, a, b, w * dx, w * dy, w * dz, 0.0)
+            else:
+                bits |= 1 << k
+        if bits:
+            viol[i] = bits
+            nv += 1
+    return e, nv
+
+
+@njit(cache=True, fastmath=True)
+def pair_list_forces_slots(x, iface, pairs, area, stiff, sig_n, tau_1, tau_2, gc, mu_f, dmg,
+                           slip, F, direct, f):
+    """Full cohesive law of single node pairs ``pairs`` (pair p is pair p mod 3 of slot
+    p div 3): the pairs a step hands over from the linear kernel to the full law, the
+    other pairs of their interfaces having been computed linearly in the same step.
+    Delivers like :func:`interface_forces_slots` (category 2); the serial step calls it
+    with every node direct (F is then never touched).
+
+    Returns (elastic energy [J], fracture dissipation [J], friction dissipation [J], pairs
+    that reached D = 1).
+    """
+    e_el = 0.0
+    d_frac = 0.0
+    d_fric = 0.0
+    n_new_failed = 0
+    inv_sn = 1.0 / sig_n
+    inv_t1 = 1.0 / tau_1
+    inv_t2 = 1.0 / tau_2
+    for p in range(pairs.shape[0]):
+        i = pairs[p] // 3
+        k = pairs[p] - 3 * i
+        K = stiff[i]
+        w = area[i] * (1.0 / 3.0)
+        nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z = shear_frame(
+            x, iface[i, 0], iface[i, 1], iface[i, 2], iface[i, 3], iface[i, 4], iface[i, 5])
+        na = iface[i, k]
+        nb = iface[i, 3 + k]
+        carries, tx, ty, tz, e, dfr, dfc, nf = pair_law(
+            x, na, nb, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area[i],
+            inv_sn, inv_t1, inv_t2, gc, mu_f, dmg, slip, i, k)
+        e_el += e
+        d_frac += dfr
+        d_fric += dfc
+        n_new_failed += nf
+        if carries:
+            _deliver_cat(f, F, direct, i, k, na, nb, w * tx, w * ty, w * tz, 2.0)
+        else:
+            _deliver_nothing(F, direct, i, k)
+            if not (direct[i, k] and direct[i, 3 + k]):
+                F[i, k, 3] = 2.0
+    return e_el, d_frac, d_fric, n_new_failed
+
+
+@njit(cache=True)
+def set_category(F, slots, cat):
+    """F[slots, :, 3] = cat (the category of every entry of the slots ``slots``)."""
+    for q in range(slots.shape[0]):
+        for k in range(3):
+            F[slots[q], k, 3] = cat
+
+
+@njit(cache=True)
+def gather_interface_forces_by_category(F, ptr, slot, k, sign, f, nodes):
+    """:func:`gather_interface_forces` category by category: f[n] += Σ sign·F[slot, k] over
+    the entries of category 0, then 1, then 2 (F[slot, k, 3]), each in ascending global
+    interface id: the order in which the split kernels add into f on one rank.
+    No fastmath (the order is the point)."""
+    for q in range(nodes.shape[0]):
+        n = nodes[q]
+        fx = f[n, 0]
+        fy = f[n, 1]
+        fz = f[n, 2]
+        for cat in range(3):
+            for e in range(ptr[n], ptr[n + 1]):
+                s = slot[e]
+                j = k[e]
+                if F[s, j, 3] == cat:
+                    g = sign[e]
+                    fx += g * F[s, j, 0]
+                    fy += g * F[s, j, 1]
+                    fz += g * F[s, j, 2]
+        f[n, 0] = fx
+        f[n, 1] = fy
+        f[n, 2] = fz

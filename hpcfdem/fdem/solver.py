@@ -45,7 +45,8 @@ from .contact import (
 from .energy import EnergyLedger
 from .fragments import fragment_labels, fragment_volumes
 from .kernels import min_det_f, tet_cauchy_stress, tet_forces, von_mises
-from .kernels_cohesive import interface_forces, linear_pair_forces, pair_list_forces
+from .kernels_cohesive import interface_forces, linear_pair_forces
+from .kernels_gather import pair_list_forces_slots
 from .kernels_split import leapfrog_split, tet_forces_split
 from .scene import Scene
 from .state import State, build_state, state_bytes
@@ -91,6 +92,7 @@ class PairTable:
         self.lim = (smin / state.stiff) ** 2
         self.viol = np.zeros(state.n_interfaces, np.uint8)
         self.active = np.zeros(0, np.int64)
+        self._active_in: dict = {}
         self.activate(np.flatnonzero(np.any(state.dmg > 0.0, axis=1)))
 
     def activate(self, ids: np.ndarray) -> None:
@@ -98,6 +100,16 @@ class PairTable:
         if ids.size:
             self.lim[ids] = -1.0
             self.active = np.union1d(self.active, ids)
+            self._active_in.clear()
+
+    def active_in(self, ids: np.ndarray) -> np.ndarray:
+        """The active interfaces among the ascending list ``ids`` (cached per list)."""
+        key = id(ids)
+        hit = self._active_in.get(key)
+        if hit is None or hit[0] is not ids:
+            hit = (ids, ids[self.lim[ids] < 0.0])
+            self._active_in[key] = hit
+        return hit[1]
 
     def handed_over(self) -> tuple[np.ndarray, np.ndarray]:
         """(interfaces flagged by the linear kernel, their flagged pairs 3 i + k, sorted);
@@ -164,6 +176,8 @@ class Stepper:
         self._frag = None
         self._p_visc = 0.0
         self._pairs: PairTable | None = None  # built at the first split interface phase
+        self._all_direct: np.ndarray | None = None
+        self._no_F = np.zeros((1, 3, 4))
         if not state.shared and not np.array_equal(state.tets[:, 1:2] - state.tets[:, :1],
                                                     np.full((state.n_tets, 1), state.n_tets)):
             raise SimulationError("split state: tets must be numbered vertex-major "
@@ -231,8 +245,11 @@ class Stepper:
             e += e2
         if nv:
             flagged, pairs = pt.handed_over()
-            e3, dfr3, dfc3, newf3 = pair_list_forces(s.x, s.iface, pairs, s.area, s.stiff,
-                                                     *args)
+            if self._all_direct is None:  # every node takes its forces into f
+                self._all_direct = np.ones((s.n_interfaces, 6), bool)
+            e3, dfr3, dfc3, newf3 = pair_list_forces_slots(
+                s.x, s.iface, pairs, s.area, s.stiff, *args[:-1], self._no_F, self._all_direct,
+                s.f)
             e += e3
             dfr += dfr3
             dfc += dfc3

@@ -1,19 +1,23 @@
 """The explicit FDEM step of one grain split over the ranks of a communicator.
 
-:class:`ParallelStepper` is helper-1's :class:`~hpcfdem.fdem.solver.Stepper` on a rank's
+:class:`ParallelStepper` is the serial :class:`~hpcfdem.fdem.solver.Stepper` on a rank's
 :class:`~hpcfdem.parallel.domain.LocalDomain`: the tet, platen and integration phases are
-the serial ones on the local arrays; the cohesive phase keeps forces per interface
-(:mod:`hpcfdem.fdem.kernels_gather`) so that halo forces travel as the 9 doubles their
-owner computed and every node gathers in global interface order. Positions, velocities,
-damage and fragments are therefore bit-identical on any number of ranks; the reduced sums
-(platen forces, energies) differ from the 1-rank sums only by the order of the final
-per-rank addition (≤ 1e-15 relative).
+the serial ones on the local arrays; the cohesive phase is the serial split phase (linear
+pairs, active interfaces, pairs handed over in the step) on slots, keeping the forces of
+nodes at the partition boundary per interface with their category
+(:mod:`hpcfdem.fdem.kernels_gather`): halo forces travel as the doubles their owner
+computed and every node adds its entries category by category in global interface order,
+the serial order. Positions, velocities, damage and fragments are therefore bit-identical
+on any number of ranks and to the serial solver; the reduced sums (platen forces,
+energies) differ from the 1-rank sums only by the order of the final per-rank addition
+(≤ 1e-15 relative).
 
 One step (``ParallelStepper.step``)::
 
     1 post receives        persistent Recv_init: ghost positions and returned halo forces
     2 send ghosts          pack x of the nodes each neighbour needs, Start the sends (the
-                           cohesive law reads positions and slip history only: 24 B/node)
+                           cohesive law reads positions and slip history only: 24 B/node;
+                           each returned halo force is 3 doubles + its category)
     3 interior forces      tets (f = f_tet) + interior interfaces: nodes whose interfaces
                            are all interior take them straight into f (the serial
                            scatter order), boundary nodes' pairs go to F[slot] ← overlap
@@ -80,15 +84,18 @@ from ..fdem.fragments import fragment_labels
 from ..fdem.kernels import min_det_f
 from ..fdem.kernels_gather import (
     add_mapped,
-    gather_interface_forces,
+    gather_interface_forces_by_category,
     interface_forces_slots,
+    linear_pair_forces_slots,
     pack_rows,
     pack_slots,
+    pair_list_forces_slots,
+    set_category,
     unpack_rows,
     unpack_slots,
     zero_rows,
 )
-from ..fdem.solver import Stepper, _first_mode_omega
+from ..fdem.solver import PairTable, Stepper, _first_mode_omega
 from ..fdem.timestep import TimeStepInfo
 from .domain import LocalDomain, direct_scatter_mask, nodal_omega_sq
 
@@ -183,7 +190,8 @@ class ParallelStepper(Stepper):
                                         "platens", "reduce", "contact", "integrate")}
         self.clock = time.perf_counter  # phase timer clock (time.thread_time: CPU only)
         self._newf = 0
-        self._F = np.zeros((dom.state.n_interfaces, 3, 3))
+        # per-slot forces and, in column 3, the category of the entry (split phase)
+        self._F = np.zeros((dom.state.n_interfaces, 3, 4))
         self._red = np.zeros(3)
         self._red_out = np.zeros(3)
         self._split_gather()
@@ -217,8 +225,8 @@ class ParallelStepper(Stepper):
             self._ghost_rows.append(np.arange(pl.n_owned + g0, pl.n_owned + g1, dtype=np.int64))
             gr = np.zeros((g1 - g0, 3))
             gs = np.zeros((pl.send_nodes[pi].shape[0], 3))
-            fr = np.zeros((pl.recv_force_slots[pi].shape[0], 3, 3))
-            fs = np.zeros((pl.send_force_slots[pi].shape[0], 3, 3))
+            fr = np.zeros((pl.recv_force_slots[pi].shape[0], 3, 4))
+            fs = np.zeros((pl.send_force_slots[pi].shape[0], 3, 4))
             self._gx_recv.append(gr)
             self._gx_send.append(gs)
             self._f_recv.append(fr)
@@ -242,7 +250,10 @@ class ParallelStepper(Stepper):
 
     # ---- phases -------------------------------------------------------------------
     def interface_phase(self, slots: np.ndarray | None = None) -> None:
-        """Per-interface cohesive forces F of ``slots`` (default: every computed slot).
+        """Cohesive forces of the slots ``slots`` (default: every computed slot), by the
+        split phase of the serial step (linear pairs, active interfaces, pairs handed over
+        in this step: :meth:`_split_slots`), delivered straight into f for direct nodes
+        and into F with their category for the others.
 
         The interior call overwrites the local interface energy, the halo call adds to it.
         """
@@ -255,10 +266,7 @@ class ParallelStepper(Stepper):
             if first:
                 self.ledger.interface_elastic = 0.0
             return
-        c = self.scene.cohesive
-        e, dfr, dfc, newf = interface_forces_slots(
-            s.x, s.iface, slots, s.area, s.stiff, s.frame_cs, c.sigma_n, c.tau_1, c.tau_2,
-            c.gc, c.friction, s.dmg, s.slip, self._F, self._direct, s.f)
+        e, dfr, dfc, newf = self._split_slots(slots)
         if first:
             self.ledger.interface_elastic = e
         else:
@@ -266,6 +274,36 @@ class ParallelStepper(Stepper):
         self.ledger.fracture += dfr
         self.ledger.friction += dfc
         self._newf += newf
+
+    def _split_slots(self, slots: np.ndarray):
+        """The three kernels of the split phase on one ascending slot list."""
+        s = self.state
+        c = self.scene.cohesive
+        if self._pairs is None:
+            self._pairs = PairTable(s, c)
+        pt = self._pairs
+        F, direct = self._F, self._direct
+        e, nv = linear_pair_forces_slots(s.x, pt.ia, pt.ib, pt.wk, pt.lim, slots, F, direct,
+                                         s.f, pt.viol)
+        dfr = dfc = 0.0
+        newf = 0
+        law = (c.sigma_n, c.tau_1, c.tau_2, c.gc, c.friction, s.dmg, s.slip, F, direct, s.f)
+        act = pt.active_in(slots)
+        if act.size:
+            e2, dfr, dfc, newf = interface_forces_slots(s.x, s.iface, act, s.area, s.stiff,
+                                                        s.frame_cs, *law)
+            set_category(F, act, 1.0)
+            e += e2
+        if nv:
+            flagged, pairs = pt.handed_over()
+            e3, dfr3, dfc3, newf3 = pair_list_forces_slots(s.x, s.iface, pairs, s.area,
+                                                           s.stiff, *law)
+            e += e3
+            dfr += dfr3
+            dfc += dfc3
+            newf += newf3
+            pt.activate(flagged)
+        return e, dfr, dfc, newf
 
     def reduce_phase(self) -> None:
         """Global platen forces and newly failed pairs (one 3-double Allreduce)."""
@@ -322,7 +360,7 @@ class ParallelStepper(Stepper):
         t3 = clock() if timing else 0.0
         # 7 gather the nodes that need no received force while the forces travel
         if s.n_interfaces:
-            gather_interface_forces(self._F, pl.gather_ptr, pl.gather_slot, pl.gather_k,
+            gather_interface_forces_by_category(self._F, pl.gather_ptr, pl.gather_slot, pl.gather_k,
                                     pl.gather_sign, s.f, self._gather_early)
         t4 = clock() if timing else 0.0
         # 8 wait for the halo-receive forces (and for our own sends to complete)
@@ -336,7 +374,7 @@ class ParallelStepper(Stepper):
         t5 = clock() if timing else 0.0
         # 9 gather the remaining nodes (each node in global interface order)
         if s.n_interfaces:
-            gather_interface_forces(self._F, pl.gather_ptr, pl.gather_slot, pl.gather_k,
+            gather_interface_forces_by_category(self._F, pl.gather_ptr, pl.gather_slot, pl.gather_k,
                                     pl.gather_sign, s.f, self._gather_late)
         t6 = clock() if timing else 0.0
         # 10 platens: the serial phase on the owned surface nodes (rank-local F_bot, F_top)

@@ -1,6 +1,6 @@
 """Who computes what, and who sends what, when one grain's tets are split over ranks.
 
-Split nodes (node ``4k + j`` is vertex ``j`` of tet ``k``) make the bookkeeping local: a rank
+Split nodes (node ``j·t + k`` is vertex ``j`` of tet ``k``) make the bookkeeping local: a rank
 owns its tets and their nodes, and only interfaces couple ranks. For every interface a rank
 *needs* (one of its two tets is local) the plan says whether it is
 
@@ -13,10 +13,12 @@ owns its tets and their nodes, and only interfaces couple ranks. For every inter
 Halo ownership alternates with the global interface id (even → side A's rank, odd → side
 B's), which splits halo work evenly between the two sides of a partition boundary.
 
-Forces are kept per interface, ``F[slot, k, :]`` acting on side A's node k (side B gets
-−F), and each node *gathers* its interface forces in ascending global interface order. That
-order is the same on any number of ranks, so the parallel sum equals the serial one bit for
-bit: a halo-receive interface's force arrives as the same 9 doubles its owner computed.
+Forces are kept per interface, ``F[slot, k, :3]`` acting on side A's node k (side B gets
+−F) with the entry's category in ``F[slot, k, 3]``, and each node *gathers* its interface
+forces category by category in ascending global interface order. That order is the same
+on any number of ranks and is the serial step's, so the parallel sum equals the serial one
+bit for bit: a halo-receive interface's force arrives as the same doubles its owner
+computed.
 
     rank 0                      rank 1
     owned nodes | ghosts        owned nodes | ghosts
@@ -42,7 +44,8 @@ class HaloPlan:
     """One rank's share of a partitioned cohesive mesh (all ids are int64).
 
     tets : (t_l,) global ids of the local tets, ascending
-    nodes : (n_l + g,) global split-node ids of the local numbering: the 4·t_l owned nodes,
+    nodes : (n_l + g,) global split-node ids of the local numbering: the 4·t_l owned nodes
+        (local j·t_l + p is vertex j of local tet p),
         then the ghosts grouped by neighbour (ascending rank, then ascending global id)
     n_owned : number of owned nodes (4·t_l)
     need : (q,) global ids of every interface touching a local tet, ascending; its position

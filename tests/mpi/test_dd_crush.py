@@ -2,11 +2,13 @@
 
 Reference: the same code on one rank (``crush_parallel`` on COMM_SELF, rank 0) and the
 serial solver (:func:`hpcfdem.fdem.solver.crush`). Against the 1-rank run, positions,
-damage and fragments are bit-identical (every node gathers its interface forces in
-global interface order); the force curve and the energies differ only by the order of
-the final per-rank sum, so they are compared to 1e-10 relative (measured: ≤ 4e-16 on the
-curve, ≤ 4e-15 on energies). Against the serial solver (another summation order of the
-interface forces) the curves agree to 1e-9 of the peak up to the peak.
+damage and fragments are bit-identical (every node gathers its interface forces in a
+fixed order, category by category in global interface order); the force curve and the
+energies differ only by the order of the final per-rank sum, so they are compared to
+1e-10 relative (measured: ≤ 4e-16 on the curve, ≤ 4e-15 on energies). The serial solver
+adds a node's interface forces in the same order (linear pairs, active interfaces, pairs
+handed over in the step: each in ascending interface id), so its curve, damage and
+fragments equal the 1-rank ones too (measured: identical through fracture).
 """
 
 import numpy as np
@@ -62,14 +64,6 @@ def _assert_equal_runs(two, one):
     assert two.summary["halo_bytes_per_step"] > 0
 
 
-def _assert_serial_matches(one, serial):
-    """The serial curve equals the 1-rank one to 1e-9 of the peak up to the peak."""
-    f1, fs = one.curve["force_top_N"], serial.curve["force_top_N"]
-    assert f1.shape == fs.shape
-    ip = int(np.argmax(fs)) + 1
-    np.testing.assert_allclose(f1[:ip], fs[:ip], rtol=0, atol=1e-9 * fs.max())
-
-
 def test_two_ranks_equal_one_rank_through_fracture(comm, repo_root):
     out = _runs(comm, repo_root, FRACTURE)
     if out is None:
@@ -80,18 +74,16 @@ def test_two_ranks_equal_one_rank_through_fracture(comm, repo_root):
     ftop = one.curve["force_top_N"]
     assert ftop[-1] < 0.5 * ftop.max()  # past the peak
     _assert_equal_runs(two, one)
-    # and the 1-rank run is the serial solver's run. The serial step sums the interface
-    # forces in another order (linear pairs first, issue 10), so the two agree to round-off
-    # up to the peak (measured 1e-11 of the peak) and then part as any fragmenting run
-    # does under round-off (chaotic crack branching; the serial run with the old
-    # per-interface kernel parts from the new one the same way after the peak)
-    _assert_serial_matches(one, serial)
+    # and the 1-rank run is the serial solver's run
+    np.testing.assert_allclose(one.curve["force_top_N"], serial.curve["force_top_N"],
+                               rtol=0, atol=1e-10 * ftop.max())
+    np.testing.assert_array_equal(one.fragments, serial.fragments)
+    np.testing.assert_array_equal(one.damage, serial.damage)
+    # the parallel summary carries every figure of the serial one, with the same values
     assert set(serial.summary) <= set(one.summary)
-    for k in ("peak_force_N", "peak_force_mean_N", "initial_stiffness_N_per_m", "dt_s"):
-        assert two.summary[k] == pytest.approx(serial.summary[k], rel=1e-8), k
-    assert two.summary["steps"] == serial.summary["steps"]
-    for k in ("n_fragments", "failed_interfaces"):
-        assert two.summary[k] == pytest.approx(serial.summary[k], rel=0.05), k
+    for k in ("peak_force_N", "peak_force_mean_N", "initial_stiffness_N_per_m",
+              "n_fragments", "failed_interfaces", "steps", "dt_s"):
+        assert two.summary[k] == pytest.approx(serial.summary[k], rel=1e-10), k
     assert two.summary["dt_constraint"] == serial.summary["dt_constraint"]
     assert two.summary["cohesive_law"] == serial.summary["cohesive_law"]
 
@@ -125,7 +117,8 @@ def test_two_ranks_equal_one_rank_with_fragment_contact(comm, repo_root):
     assert two.summary["contact_on_step"] == on
     assert two.summary["contact_bytes_sent"] > 0
     _assert_equal_runs(two, one)
-    _assert_serial_matches(one, serial)
+    np.testing.assert_allclose(one.curve["force_top_N"], serial.curve["force_top_N"],
+                               rtol=0, atol=1e-10 * np.abs(serial.curve["force_top_N"]).max())
 
 
 def test_crush_cli_writes_serial_outputs_and_parallel_fields(comm, shared_tmp, repo_root,

@@ -1,0 +1,122 @@
+"""``hpcfdem bench kernels``: each step optimisation of issue 10, before against after.
+
+On one loaded state of the crushed grain (the scene's defaults, ``--advance`` steps in),
+the kernels of a phase run in their earlier form and in the current one, interleaved
+round by round so that both see the same machine; each figure is the fastest round
+(``--rounds``) of ``--calls`` calls, wall time, in ms per call. Prints one JSON object.
+
+* tets: the per-tet kernel on (n, 3) rows in 4k + j node numbering (the layout before
+  issue 10) against the vertex-major, component-major kernel (``tet_forces_split``);
+* interfaces: the full law with its per-interface fast path on every interface, scattering
+  into (n, 3) rows in 4k + j numbering, against the split phase (linear kernel per
+  interface + full law on the active ones, ``Stepper.interface_phase``);
+* integrate: the leapfrog on C-ordered (n, 3) rows against ``leapfrog_split`` on the
+  component-major storage.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+
+def register(sub) -> None:
+    """Add ``hpcfdem bench kernels`` to the CLI."""
+    p = sub.add_parser("kernels", help="each step optimisation, before against after (JSON)")
+    p.add_argument("--mesh", default="data/bench/sphere_5120.msh", help="tet or surface mesh")
+    p.add_argument("--advance", type=int, default=200, help="crushing steps before timing")
+    p.add_argument("--calls", type=int, default=20, help="calls per timed round")
+    p.add_argument("--rounds", type=int, default=15, help="rounds (the fastest is kept)")
+    p.add_argument("--json", action="store_true", help="JSON output (the default)")
+    p.set_defaults(func=run_bench)
+
+
+def _rows_4kj(a, nt):
+    """(n, 3) C-ordered copy of split-node rows in the old 4k + j numbering."""
+    import numpy as np
+
+    n = 4 * nt
+    old = np.arange(n)
+    return np.ascontiguousarray(a[(old % 4) * nt + old // 4])
+
+
+def run_bench(args) -> int:
+    """Time the kernel variants on one state; print JSON."""
+    import numpy as np
+
+    from ..fdem.kernels import tet_forces
+    from ..fdem.kernels_cohesive import interface_forces
+    from ..fdem.kernels_split import leapfrog_split, tet_forces_split
+    from ..fdem.scene import load_scene
+    from ..fdem.solver import build_stepper
+    from .machine import machine_info
+
+    scene = load_scene(None, [])
+    st = build_stepper(scene, args.mesh)
+    for _ in range(max(args.advance, 1)):
+        st.step()
+    s = st.state
+    nt = s.n_tets
+    c = scene.cohesive
+    # the same state in the earlier layout: rows, node 4k + j
+    new_of_old = (np.arange(4 * nt) % 4) * nt + np.arange(4 * nt) // 4
+    old_of_new = np.empty_like(new_of_old)
+    old_of_new[new_of_old] = np.arange(4 * nt)
+    xr, vr = _rows_4kj(s.x, nt), _rows_4kj(s.v, nt)
+    fr = np.zeros_like(xr)
+    tets_r = np.arange(4 * nt, dtype=np.int64).reshape(nt, 4)
+    bmat_r = np.ascontiguousarray(s.bmat)
+    iface_r = old_of_new[s.iface]
+    dmg, slip = s.dmg.copy(), s.slip.copy()
+    inv_r = _rows_4kj(s.inv_m[:, None], nt)[:, 0].copy()
+    xs, vs, fs = s.x.copy(order="F"), s.v.copy(order="F"), s.f.copy(order="F")
+    dt = 1e-30  # integration timed without moving anything measurable
+
+    def rows_leapfrog():
+        leapfrog_split(xr.T, vr.T, fr.T, inv_r, dt, 0.0)  # F-ordered view: strided rows
+
+    variants = {
+        "tets": {
+            "before_rows_4kj": lambda: tet_forces(xr, vr, tets_r, bmat_r, s.vol, st.lam, st.mu,
+                                                  st.beta, False, fr),
+            "after_split_soa": lambda: tet_forces_split(xs.T, vs.T, s.bmat.T, s.vol, st.lam,
+                                                        st.mu, st.beta, fs.T),
+        },
+        "interfaces": {
+            "before_full_law_rows": lambda: interface_forces(
+                xr, iface_r, s.ids, s.area, s.stiff, s.frame_cs, c.sigma_n, c.tau_1, c.tau_2,
+                c.gc, c.friction, dmg, slip, fr),
+            "after_split_phase": st.interface_phase,
+        },
+        "integrate": {
+            "before_rows": rows_leapfrog,
+            "after_split_soa": lambda: leapfrog_split(xs.T, vs.T, fs.T, s.inv_m, dt, 0.0),
+        },
+    }
+    best = {ph: {k: np.inf for k in v} for ph, v in variants.items()}
+    for v in variants.values():
+        for fn in v.values():
+            fn()
+    for _ in range(args.rounds):
+        for ph, v in variants.items():
+            for k, fn in v.items():
+                t0 = time.perf_counter()
+                for _ in range(args.calls):
+                    fn()
+                best[ph][k] = min(best[ph][k], (time.perf_counter() - t0) / args.calls)
+    out = {
+        "bench": "kernels",
+        "mesh": str(args.mesh),
+        "tets": nt,
+        "interfaces": s.n_interfaces,
+        "advance_steps": args.advance,
+        "interfaces_active": int(st._pairs.active.size) if st._pairs is not None else 0,
+        "ms_per_call": {ph: {k: 1e3 * t for k, t in v.items()} for ph, v in best.items()},
+        "speedup_before_over_after": {ph: list(v.values())[0] / list(v.values())[1]
+                                      for ph, v in best.items()},
+        "load_average_1min": os.getloadavg()[0],
+        "machine": machine_info(),
+    }
+    print(json.dumps(out, indent=1))
+    return 0
