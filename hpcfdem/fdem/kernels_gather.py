@@ -48,7 +48,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from .cohesive_pair import pair_law, shear_frame
+from .cohesive_pair import add_pair_force, pair_law, shear_frame
 
 
 @njit(cache=True, inline="always")
@@ -290,13 +290,15 @@ def _deliver_cat(f, F, direct, i, k, na, nb, wx, wy, wz, cat):
 
 
 @njit(cache=True, fastmath=True)
-def linear_pair_forces_slots(x, ia, ib, wk, lim, slots, F, direct, f, viol):
+def linear_pair_forces_slots(x, ia, ib, wk, lim, slots, alldir, F, direct, f, viol):
     """:func:`hpcfdem.fdem.kernels_cohesive.linear_pair_forces` on the slots ``slots`` of a
     rank, delivering like :func:`interface_forces_slots` (category 0).
 
     x : (n, 3) positions [m] (owned rows, then ghosts); ia, ib : (q, 3) local node ids;
-    wk : (q,) A₀/3·K [N/m]; lim : (q,) (σ_min/K)² [m²] or −1 (active); F : (q, 3, 4);
-    direct : (q, 6) bool; f : (n, 3) [N]; viol : (q,) uint8 bit masks (set, not cleared).
+    wk : (q,) A₀/3·K [N/m]; lim : (q,) (σ_min/K)² [m²] or −1 (active); alldir : (q,) bool,
+    all 6 nodes of the slot direct (the common case: a plain scatter, no per-pair test;
+    halves the kernel's time on one rank); F : (q, 3, 4); direct : (q, 6) bool;
+    f : (n, 3) [N]; viol : (q,) uint8 bit masks (set, not cleared).
 
     Returns (elastic energy [J], number of slots flagged).
     """
@@ -309,6 +311,7 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, slots, F, direct, f, viol):
             continue
         w = wk[i]
         bits = 0
+        plain = alldir[i]
         for k in range(3):
             a = ia[i, k]
             b = ib[i, k]
@@ -318,7 +321,10 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, slots, F, direct, f, viol):
             s2 = dx * dx + dy * dy + dz * dz
             if s2 <= lq:
                 e += 0.5 * w * s2
-                _deliver_cat(f, F, direct, i, k, a, b, w * dx, w * dy, w * dz, 0.0)
+                if plain:
+                    add_pair_force(f, a, b, w * dx, w * dy, w * dz)
+                else:
+                    _deliver_cat(f, F, direct, i, k, a, b, w * dx, w * dy, w * dz, 0.0)
             else:
                 bits |= 1 << k
         if bits:

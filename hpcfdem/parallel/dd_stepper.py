@@ -203,6 +203,7 @@ class ParallelStepper(Stepper):
         received force (the others are gathered while the forces travel)."""
         pl = self.plan
         self._direct, gathered = direct_scatter_mask(pl)
+        self._alldir = np.ascontiguousarray(self._direct.all(axis=1))
         recv = np.zeros(self.state.n_interfaces, bool)
         for r in pl.recv_force_slots:
             recv[r] = True
@@ -283,8 +284,8 @@ class ParallelStepper(Stepper):
             self._pairs = PairTable(s, c)
         pt = self._pairs
         F, direct = self._F, self._direct
-        e, nv = linear_pair_forces_slots(s.x, pt.ia, pt.ib, pt.wk, pt.lim, slots, F, direct,
-                                         s.f, pt.viol)
+        e, nv = linear_pair_forces_slots(s.x, pt.ia, pt.ib, pt.wk, pt.lim, slots,
+                                         self._alldir, F, direct, s.f, pt.viol)
         dfr = dfc = 0.0
         newf = 0
         law = (c.sigma_n, c.tau_1, c.tau_2, c.gc, c.friction, s.dmg, s.slip, F, direct, s.f)
