@@ -117,6 +117,34 @@ class SnapshotHook:
             self.series.close()
 
 
+def quasi_static_indicators(result, scene) -> dict:
+    """How dynamic a run was (docs/physics.md, "Loading rate").
+
+    ``kinetic_fraction_final``: kinetic energy / platen work at the end;
+    ``kinetic_fraction_max``: the largest recorded ratio once the platen work passed 1 %
+    of its final value (the first steps, where both vanish, are skipped);
+    ``platen_speed_limit_m_per_s``: σ_min / (ρ c_p), the speed whose elastic-wave stress
+    ρ c_p V equals the weakest interface strength (quasi-static runs stay well below it;
+    None without interfaces). Measured: below ~1 % kinetic fraction the crush of
+    sphere_320 is rate-independent within 3 %.
+    """
+    from .timestep import wave_speed
+
+    e = result.energy
+    w = np.asarray(e.get("platen_work", []), np.float64)
+    k = np.asarray(e.get("kinetic", []), np.float64)
+    out: dict = {"kinetic_fraction_final": None, "kinetic_fraction_max": None}
+    if w.size and w[-1] > 0:
+        sel = w > 0.01 * w[-1]
+        out["kinetic_fraction_final"] = float(k[-1] / w[-1])
+        out["kinetic_fraction_max"] = float(np.max(k[sel] / w[sel]))
+    c = scene.cohesive
+    out["platen_speed_limit_m_per_s"] = (
+        float(min(c.sigma_n, c.tau_1, c.tau_2) / (scene.material.rho * wave_speed(scene.material)))
+        if c.enabled else None)
+    return out
+
+
 def write_outputs(result, out_dir: str | Path, scene, hdf5: bool = True) -> dict:
     """Write every output of a run into ``out_dir`` (created). Returns name → path."""
     out = Path(out_dir)
@@ -126,6 +154,7 @@ def write_outputs(result, out_dir: str | Path, scene, hdf5: bool = True) -> dict
     summ = dict(result.summary)
     summ["scene"] = to_dict(scene)
     summ["fragment_volumes_m3"] = result.fragment_volumes.tolist()
+    summ.update(quasi_static_indicators(result, scene))
     paths["summary"] = out / "summary.json"
     paths["summary"].write_text(json.dumps(summ, indent=1, default=float))
     c = result.curve

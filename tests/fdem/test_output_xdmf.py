@@ -55,3 +55,26 @@ def test_xdmf_can_be_switched_off(repo_root, tmp_path, capsys):
     capsys.readouterr()
     assert len(list(out.glob("snapshot_*.vtu"))) == 1
     assert not (out / "snapshots.xdmf").exists()
+
+
+def test_summary_reports_quasi_static_indicators(repo_root, tmp_path, capsys):
+    """summary.json carries the kinetic share of the platen work and σ_min/(ρ c_p)."""
+    from types import SimpleNamespace
+
+    from hpcfdem.fdem.timestep import wave_speed
+
+    out = tmp_path / "run"
+    rc = main(["crush", str(repo_root / "jobs/sphere_crush.toml"), "--out", str(out),
+               "--mesh", str(repo_root / "data/bench/sphere_320.msh"),
+               "--set", "platens.max_displacement=2e-6", "--set", "output.snapshots=0",
+               "--set", "output.record_every=20"])
+    assert rc == 0
+    capsys.readouterr()
+    s = json.loads((out / "summary.json").read_text())
+    e = s["energy_J"]
+    assert np.isclose(s["kinetic_fraction_final"], e["kinetic"] / e["platen_work"])
+    assert s["kinetic_fraction_max"] >= s["kinetic_fraction_final"] > 0
+    m = s["scene"]["material"]
+    c_p = wave_speed(SimpleNamespace(**m))
+    assert np.isclose(s["platen_speed_limit_m_per_s"], 8.7e6 / (m["rho"] * c_p))
+    assert 0.5 < s["platen_speed_limit_m_per_s"] < 0.6  # quartz, τ₂ = 8.7 MPa
