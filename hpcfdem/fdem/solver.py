@@ -99,7 +99,7 @@ class PairTable:
         """Move interfaces ``ids`` to the full law for good."""
         if ids.size:
             self.lim[ids] = -1.0
-            self.active = np.union1d(self.active, ids)
+            self.active = np.flatnonzero(self.lim < 0.0)  # O(i), sorted: no set union
             self._active_in.clear()
 
     def active_in(self, ids: np.ndarray) -> np.ndarray:
