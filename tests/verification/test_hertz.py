@@ -47,12 +47,14 @@ def test_hertz_1280_within_10_percent(elastic_1280):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured C/C_Hertz = 1.108 over D = 5-15 um: the "
-                   "contact holds the pole node and 1-2 rings of surface nodes (37.5 um "
-                   "edges, ring gaps 1.0-1.5 and ~3 um at D = 0; a/h = 1-1.6), so F rises in "
-                   "steps (local ratio 0.97 at 4 um, 1.13 at 8-10 um); not the platen "
+@pytest.mark.xfail(strict=True, reason="measured C/C_Hertz = 1.108 over D = 5-15 um, a "
+                   "discretisation error: (1) only the pole node and 1-2 rings of surface "
+                   "nodes (37.5 um edges) touch, F rises in steps as rings enter (local "
+                   "ratio 0.97 at 4 um, 1.13 at 8-10 um); (2) linear tets are too stiff to "
+                   "first order: plateau 1.085 over 16-32 um vs 1.17 on the 1280 sphere "
+                   "(half the excess at half h, extrapolating to 1.00). Not the platen "
                    "friction (frictionless 1.082), the penalty (factor 200: < 1 %) or the "
-                   "speed (0.25 m/s: see docs/physics.md 'Hertz on the 5120 sphere')")
+                   "speed (half: < 2 %). See docs/physics.md 'Hertz on the 5120 sphere'")
 def test_hertz_5120_within_5_percent(repo_root):
     sc = _scene(["cohesive.enabled=false", "platens.max_displacement=1.5e-5"])
     res = crush(sc, repo_root / "data/bench/sphere_5120.msh")
