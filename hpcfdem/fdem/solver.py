@@ -38,11 +38,13 @@ from .contact import (
     ARM_TOLERANCE,
     build_candidates,
     carry_armed,
-    contact_forces,
+    carry_rows,
+    contact_forces_friction,
     pair_keys,
     platen_forces,
 )
-from .energy import EnergyLedger
+from .damping import apply_relative_damping
+from .energy import EnergyLedger, alarm_floor, initial_energy
 from .fragments import fragment_labels, fragment_volumes
 from .kernels import min_det_f, tet_cauchy_stress, tet_forces, von_mises
 from .kernels_cohesive import interface_forces, linear_pair_forces
@@ -159,6 +161,9 @@ class Stepper:
         self.d_step = p.velocity * self.dt if p.velocity > 0 else p.step_displacement
         self.z_top0 = state.z_top
         self.ledger = EnergyLedger()
+        self.ledger.initial = initial_energy(state, self.lam, self.mu)
+        self._energy_floor = alarm_floor(scene, float(state.vol.sum()))
+        self._ut = np.zeros((0, 3))  # tangential springs of the fragment contact pairs
         self.step_index = 0
         self.disp = 0.0
         self.f_top = 0.0
@@ -290,6 +295,7 @@ class Stepper:
         # arming: pairs keep their flag over the rebuild; new ones must come from outside
         keys = pair_keys(cn, cf, s.surface.shape[0], failed, s.n_interfaces)
         self._armed = carry_armed(self._keys, self._armed, keys)
+        self._ut = carry_rows(self._keys, self._ut, keys)
         self._keys = keys
         self._arm_tol = ARM_TOLERANCE * margin
 
@@ -302,9 +308,11 @@ class Stepper:
             self._rebuild_contact()
         s = self.state
         cn, cf = self._cand
-        e, _ = contact_forces(s.x, self._faces, cn, cf, self.kc, self._dmax, self._armed,
-                              self._arm_tol, s.f)
+        e, _, dfc = contact_forces_friction(
+            s.x, s.v, self._faces, cn, cf, self.kc, self._dmax, self._armed, self._arm_tol,
+            self.scene.contact.friction, self.dt, self._ut, s.f)
         self.ledger.contact_penalty = e
+        self.ledger.friction += dfc
 
     def integrate(self) -> None:
         """Leapfrog update, dissipation and platen work, then advance the top platen."""
@@ -327,6 +335,7 @@ class Stepper:
             self.interface_phase()
             self.platen_phase()
             self.contact_phase()
+            apply_relative_damping(self)  # nothing unless damping.relative_ratio > 0
             self.integrate()
             return
         t = self.timers
@@ -339,6 +348,7 @@ class Stepper:
         self.platen_phase()
         t3 = clk()
         self.contact_phase()
+        apply_relative_damping(self)
         t4 = clk()
         self.integrate()
         t5 = clk()
@@ -358,11 +368,11 @@ class Stepper:
         if jmin <= 0.0:
             raise SimulationError(f"step {self.step_index}: inverted tetrahedron (J = {jmin:.3g})")
         out = self.scene.output
-        if led.platen_work > out.energy_floor and abs(led.balance()) > (
-                out.energy_tolerance * led.platen_work):
+        if led.supplied() > self._energy_floor and abs(led.balance()) > (
+                out.energy_tolerance * led.supplied()):
             raise SimulationError(
                 f"step {self.step_index}: energy balance error {led.balance_error():.3%} of the "
-                f"platen work exceeds output.energy_tolerance = {out.energy_tolerance:g} "
+                f"energy supplied exceeds output.energy_tolerance = {out.energy_tolerance:g} "
                 f"({led.as_dict()}); lower timestep.safety or the penalties")
 
     def von_mises(self, x: np.ndarray | None = None) -> np.ndarray:

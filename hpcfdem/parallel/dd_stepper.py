@@ -76,10 +76,11 @@ from ..fdem.contact import (
     ARM_TOLERANCE,
     build_candidates,
     carry_armed,
-    contact_forces,
+    carry_rows,
+    contact_forces_friction,
     pair_keys,
 )
-from ..fdem.energy import FIELDS, EnergyLedger
+from ..fdem.energy import FIELDS, EnergyLedger, alarm_floor
 from ..fdem.fragments import fragment_labels
 from ..fdem.kernels import min_det_f
 from ..fdem.kernels_gather import (
@@ -178,6 +179,16 @@ class ParallelStepper(Stepper):
         mat = scene.material
         self.h_median = dom.h_median
         self.kc = scene.contact.penalty_factor * mat.E * self.h_median
+        # the run starts from the built state at rest (E_0 = 0 exactly; a rank-local E_0
+        # would count halo interfaces twice), and the alarm floor is the whole grain's
+        self.ledger.initial = 0.0
+        self._energy_floor = alarm_floor(scene, float(dom.vol_global.sum()))
+        if scene.damping.relative_ratio > 0:
+            from ..errors import ConfigError
+
+            raise ConfigError("damping.relative_ratio > 0 runs on one rank only (its "
+                              "fragment sums are not reduced over ranks); set it to 0 or "
+                              "run the grain serially")
         self.dt_info = parallel_stable_time_step(
             comm, dom, mat, scene.damping.element_ratio, scene.timestep.safety,
             scene.timestep.dt, self.kc if self._use_contact else 0.0)
@@ -411,8 +422,10 @@ class ParallelStepper(Stepper):
         self._frag = None
         self.contact_bytes = 0  # bytes this rank sent in contact exchanges (cumulative)
 
-    def _allgatherv_rows(self, owner: np.ndarray, gnodes: np.ndarray, xc, rows) -> None:
-        """Fill xc[rows] (compact contact positions) with x of the global nodes ``gnodes``.
+    def _allgatherv_rows(self, owner: np.ndarray, gnodes: np.ndarray, xc, rows,
+                         src: np.ndarray | None = None) -> None:
+        """Fill xc[rows] (compact contact rows) with ``src`` (default x) of the global nodes
+        ``gnodes``.
 
         Every rank passes the same ``gnodes``/``rows``; ``owner`` is the rank of each node.
         """
@@ -423,7 +436,7 @@ class ParallelStepper(Stepper):
         counts = np.bincount(owner, minlength=nr).astype(np.int64)
         mine = gnodes[owner == self.rank]
         send = np.empty((mine.shape[0], 3))
-        pack_rows(self.state.x, self.dom.local_of(mine), send)
+        pack_rows(self.state.x if src is None else src, self.dom.local_of(mine), send)
         recv = np.empty((gnodes.shape[0], 3))
         if nr > 1:
             self.comm.Allgatherv(send, [recv, 3 * counts, 3 * np.concatenate(
@@ -463,6 +476,8 @@ class ParallelStepper(Stepper):
         xc = np.zeros((nc, 3))
         owner = d.part[cnodes % d.n_tets]
         self._allgatherv_rows(owner, cnodes, xc, np.arange(nc, dtype=np.int64))
+        vc = np.zeros((nc, 3))  # velocities too: the contact friction spring (serial rule)
+        self._allgatherv_rows(owner, cnodes, vc, np.arange(nc, dtype=np.int64), self.state.v)
         node_frag = self._frag[cnodes % d.n_tets]
         margin = 0.25 * self.h_median
         ext = xc[fc].max(axis=1) - xc[fc].min(axis=1)
@@ -481,9 +496,10 @@ class ParallelStepper(Stepper):
         # arming (the serial rule): keys of global node ids, identical on every rank
         keys = pair_keys(cnodes[cn], cf, d.surface_global.shape[0], failed, d.n_interfaces)
         self._armed = carry_armed(self._keys, self._armed, keys)
+        self._ut = carry_rows(self._keys, self._ut, keys)
         self._keys = keys
         self._arm_tol = ARM_TOLERANCE * margin
-        self._xc, self._fc = xc, np.zeros((nc, 3))
+        self._xc, self._vc, self._fc = xc, vc, np.zeros((nc, 3))
         self._active = active
         self._active_g = cnodes[active]
         self._active_owner = owner[active]
@@ -605,14 +621,19 @@ class ParallelStepper(Stepper):
             self._rebuild_contact()
         if not self._fresh:  # positions of the nodes of candidate pairs, every step
             self._allgatherv_rows(self._active_owner, self._active_g, self._xc, self._active)
+            self._allgatherv_rows(self._active_owner, self._active_g, self._vc, self._active,
+                                  self.state.v)
         self._fresh = False
         cn, cf = self._cand
         zero_rows(self._fc, self._active)
-        e, _ = contact_forces(self._xc, self._faces, cn, cf, self.kc, self._dmax,
-                              self._armed, self._arm_tol, self._fc)
+        e, _, dfc = contact_forces_friction(
+            self._xc, self._vc, self._faces, cn, cf, self.kc, self._dmax, self._armed,
+            self._arm_tol, self.scene.contact.friction, self.dt, self._ut, self._fc)
         add_mapped(self.state.f, self._fc, self._active_own_l, self._active_own_c)
         # computed identically on every rank: counted once (rank 0) in the global sums
         self.ledger.contact_penalty = e if self.rank == 0 else 0.0
+        if self.rank == 0:
+            self.ledger.friction += dfc
 
     # ---- global views -------------------------------------------------------------
     def global_ledger(self) -> EnergyLedger:
@@ -625,6 +646,7 @@ class ParallelStepper(Stepper):
         self.comm.Allreduce(loc, out, op=MPI.SUM)
         g = EnergyLedger(**{k: float(v) for k, v in zip(_SUMMED, out, strict=True)})
         g.platen_work = led.platen_work
+        g.initial = led.initial
         assert set(FIELDS) == set(_SUMMED) | {"platen_work"}
         return g
 
@@ -641,11 +663,11 @@ class ParallelStepper(Stepper):
         if jmin <= 0.0:
             raise SimulationError(f"step {self.step_index}: inverted tetrahedron (J = {jmin:.3g})")
         out = self.scene.output
-        if led.platen_work > out.energy_floor and abs(led.balance()) > (
-                out.energy_tolerance * led.platen_work):
+        if led.supplied() > self._energy_floor and abs(led.balance()) > (
+                out.energy_tolerance * led.supplied()):
             raise SimulationError(
                 f"step {self.step_index}: energy balance error {led.balance_error():.3%} of the "
-                f"platen work exceeds output.energy_tolerance = {out.energy_tolerance:g} "
+                f"energy supplied exceeds output.energy_tolerance = {out.energy_tolerance:g} "
                 f"({led.as_dict()}); lower timestep.safety or the penalties")
 
     def gather_damage(self, root: int = 0):

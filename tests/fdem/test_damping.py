@@ -9,13 +9,12 @@ import numpy as np
 import pytest
 
 from hpcfdem.fdem.damping import (
-    apply_relative_damping,
     damping_coefficient,
     node_labels,
     relative_rigid_damping,
 )
 from hpcfdem.fdem.scene import load_scene
-from hpcfdem.fdem.solver import Stepper, build_stepper
+from hpcfdem.fdem.solver import build_stepper
 
 
 def _cloud(n=40, seed=1):
@@ -68,14 +67,6 @@ def test_coefficient_and_labels():
     assert node_labels(5, None, True).tolist() == [0] * 5
 
 
-class RelDampStepper(Stepper):
-    """The Stepper with the damping phase proposed to the solver (after contact_phase)."""
-
-    def contact_phase(self):
-        super().contact_phase()
-        apply_relative_damping(self)
-
-
 @pytest.mark.parametrize("ratio", [0.0, 0.5])
 def test_free_vibration_decays_and_the_balance_closes(repo_root, ratio):
     """Elastic 320 sphere, platens out of reach, a breathing-mode start (x stretched by
@@ -86,7 +77,7 @@ def test_free_vibration_decays_and_the_balance_closes(repo_root, ratio):
     sc = load_scene(None, ["cohesive.enabled=false", "platens.velocity=1e-3",
                            f"damping.relative_ratio={ratio}"])
     base = build_stepper(sc, repo_root / "data/bench/sphere_320.msh")
-    st = RelDampStepper(base.state, sc, base.mesh)
+    st = base  # Stepper.step runs the damping phase after contact_phase
     s = st.state
     s.x[:] = s.X * (1.0 + 1e-4)
     om = np.array([0.0, 0.0, 2e3])  # rad/s
