@@ -89,6 +89,9 @@ class EnergyLedger:
         return d
 
 
+_BLOCK = 4096  # rows per block of initial_energy
+
+
 def initial_energy(state, lam: float, mu: float) -> float:
     """E_0 [J] of a state: ½ Σ m |v|² + strain + interface elastic + platen penalty energy.
 
@@ -101,25 +104,31 @@ def initial_energy(state, lam: float, mu: float) -> float:
     """
     x, v = state.x, state.v
     e = 0.5 * float(np.einsum("i,ij,ij->", state.mass, v, v))
-    xt = x[state.tets]
-    ds = np.stack([xt[:, k] - xt[:, 0] for k in (1, 2, 3)], axis=2)
-    F = ds @ state.bmat.reshape(-1, 3, 3)
-    E = 0.5 * (np.einsum("tki,tkj->tij", F, F) - np.eye(3))
-    tr = np.trace(E, axis1=1, axis2=2)
-    e += float(np.sum(state.vol * (0.5 * lam * tr**2 + mu * np.einsum("tij,tij->t", E, E))))
-    if state.n_interfaces:
-        a = x[state.iface[:, :3]]
-        b = x[state.iface[:, 3:]]
+    # in blocks of _BLOCK rows: the temporaries stay a few MB whatever the mesh (whole-
+    # mesh arrays here raised the peak memory by ~1 kB per tet on sphere_5120)
+    for lo in range(0, state.n_tets, _BLOCK):
+        sl = slice(lo, lo + _BLOCK)
+        xt = x[state.tets[sl]]
+        ds = np.stack([xt[:, k] - xt[:, 0] for k in (1, 2, 3)], axis=2)
+        F = ds @ state.bmat[sl].reshape(-1, 3, 3)
+        E = 0.5 * (np.einsum("tki,tkj->tij", F, F) - np.eye(3))
+        tr = np.trace(E, axis1=1, axis2=2)
+        e += float(np.sum(state.vol[sl] * (0.5 * lam * tr**2
+                                           + mu * np.einsum("tij,tij->t", E, E))))
+    for lo in range(0, state.n_interfaces, _BLOCK):
+        sl = slice(lo, lo + _BLOCK)
+        a = x[state.iface[sl, :3]]
+        b = x[state.iface[sl, 3:]]
         m = 0.5 * (a + b)
         n = np.cross(m[:, 1] - m[:, 0], m[:, 2] - m[:, 0])
         n /= np.linalg.norm(n, axis=1)[:, None]
         d = b - a
         dn = np.einsum("ikj,ij->ik", d, n)
         dd = np.einsum("ikj,ikj->ik", d, d)
-        w = (state.area / 3.0)[:, None] * state.stiff[:, None]
+        w = (state.area[sl] / 3.0)[:, None] * state.stiff[sl, None]
         comp = np.minimum(dn, 0.0) ** 2
         tens = np.maximum(dn, 0.0) ** 2 + (dd - dn**2)
-        e += float(np.sum(0.5 * w * (comp + (1.0 - state.dmg) * tens)))
+        e += float(np.sum(0.5 * w * (comp + (1.0 - state.dmg[sl]) * tens)))
     z = x[state.snodes, 2]
     g = np.maximum(state.z_bot - z, 0.0) + np.maximum(z - state.z_top, 0.0)
     e += float(np.sum(0.5 * state.kp * g**2))

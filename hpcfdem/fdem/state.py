@@ -170,9 +170,10 @@ def build_state(topo: CohesiveTopology, material, cohesive, platens) -> State:
     snodes, kp = _surface_node_penalty(X, topo.surface, topo.surface_tet, vol, material.E,
                                        platens.penalty_factor)
     return State(
-        x=X.copy(), v=np.zeros_like(X), f=np.zeros_like(X), X=X, mass=mass,
+        x=np.array(X, order="F"), v=np.zeros(X.shape, order="F"), f=np.zeros(X.shape, order="F"),
+        X=X, mass=mass,
         inv_m=1.0 / mass, orig=topo.orig.astype(np.int64), tets=tets, shared=not topo.split,
-        bmat=bmat, vol=vol,
+        bmat=np.asfortranarray(bmat), vol=vol,
         iface=iface, iface_tets=iface_tets, area=area, stiff=stiff, frame_cs=cs,
         dmg=np.zeros((iface.shape[0], 3)), slip=np.zeros((iface.shape[0], 3, 2)),
         ids=np.arange(iface.shape[0], dtype=np.int64),
