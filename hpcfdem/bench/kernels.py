@@ -45,7 +45,7 @@ def run_bench(args) -> int:
     """Time the kernel variants on one state; print JSON."""
     import numpy as np
 
-    from ..fdem.kernels import tet_forces
+    from ..fdem.kernels import leapfrog, tet_forces
     from ..fdem.kernels_cohesive import interface_forces
     from ..fdem.kernels_split import leapfrog_split, tet_forces_split
     from ..fdem.scene import load_scene
@@ -74,7 +74,7 @@ def run_bench(args) -> int:
     dt = 1e-30  # integration timed without moving anything measurable
 
     def rows_leapfrog():
-        leapfrog_split(xr.T, vr.T, fr.T, inv_r, dt, 0.0)  # F-ordered view: strided rows
+        leapfrog(xr, vr, fr, inv_r, dt, 0.0)  # the reference kernel on C-ordered rows
 
     variants = {
         "tets": {

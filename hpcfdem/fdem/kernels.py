@@ -194,13 +194,44 @@ def tet_forces(x, v, tets, bmat, vol, lam, mu, beta, accumulate, f):
     return w_tot, p_damp
 
 
+@njit(cache=True, fastmath=True)
 def leapfrog(x, v, f, inv_m, dt, alpha):
-    """Central-difference update in place of (n, 3) arrays in any memory order: the
-    equations above, computed by :func:`hpcfdem.fdem.kernels_split.leapfrog_split` on the
-    (3, n) transposes. Returns (kinetic energy ½ m v⁻·v⁺ [J], damping dissipation [J])."""
-    from .kernels_split import leapfrog_split
+    """Central-difference update in place, mass-proportional damping α [1/s] (the reference
+    kernel over (n, 3) rows: verification tests and ``bench kernels``; the solver runs
+    :func:`hpcfdem.fdem.kernels_split.leapfrog_split` on the component-major storage).
 
-    return leapfrog_split(x.T, v.T, f.T, inv_m, dt, alpha)
+    Parameters
+    ----------
+    x, v, f : (n, 3) positions, velocities (at the half step, in: v⁻, out: v⁺), forces
+    inv_m : (n,) inverse lumped nodal masses [1/kg]; 0 marks a kinematic node that moves
+        with its prescribed velocity v
+    dt : time step [s];  alpha : mass-proportional damping [1/s]
+
+    Returns
+    -------
+    (kinetic energy ½ m v⁻·v⁺ [J], damping dissipation of the step α m |v̄|² dt [J])
+    """
+    a = 1.0 - 0.5 * alpha * dt
+    c = 1.0 / (1.0 + 0.5 * alpha * dt)
+    ke = 0.0
+    dd = 0.0
+    n = x.shape[0]
+    for i in range(n):
+        im = inv_m[i]
+        if im == 0.0:  # kinematic node: prescribed velocity, no energy counted
+            for d in range(3):
+                x[i, d] += dt * v[i, d]
+            continue
+        m = 1.0 / im
+        for d in range(3):
+            vo = v[i, d]
+            vn = (a * vo + dt * f[i, d] * im) * c
+            v[i, d] = vn
+            x[i, d] += dt * vn
+            ke += 0.5 * m * vo * vn
+            vm = 0.5 * (vo + vn)
+            dd += alpha * m * vm * vm * dt
+    return ke, dd
 
 
 @njit(cache=True)
