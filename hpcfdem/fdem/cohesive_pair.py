@@ -13,6 +13,8 @@ shear_frame(x, a0, a1, a2, b0, b1, b2) -> (nx, ny, nz, t1x, t1y, t1z, t2x, t2y, 
 pair_law(x, na, nb, frame..., K, w, area_i, inv_sn, inv_t1, inv_t2, gc, mu_f, dmg, slip,
          i, k) -> (carries, tx, ty, tz, e_el, d_frac, d_fric, n_failed)
 add_pair_force(f, na, nb, fx, fy, fz)   f[na] += (fx, fy, fz), f[nb] −= the same
+mid_plane_normal(x, a0, a1, a2, b0, b1, b2) -> (nx, ny, nz)
+intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, smin2, sig_n, tau_min2) -> bool
 """
 
 from __future__ import annotations
@@ -23,13 +25,8 @@ from numba import njit
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def shear_frame(x, a0, a1, a2, b0, b1, b2):
-    """Unit normal n (A → B) of the current mid-plane and the shear frame (t1, t2).
-
-    x : (n, 3) positions [m]; a_k, b_k the node ids of the two faces. t1 is global x
-    projected on the face (global z when |n·x| ≥ 0.99), t2 = n × t1: a function of n only,
-    so the law depends neither on the node order nor on which tet is A.
-    """
+def mid_plane_normal(x, a0, a1, a2, b0, b1, b2):
+    """Unit normal n (A → B) of the current mid-plane m_k = ½(a_k + b_k) [-]."""
     ex = 0.5 * (x[a1, 0] + x[b1, 0] - x[a0, 0] - x[b0, 0])
     ey = 0.5 * (x[a1, 1] + x[b1, 1] - x[a0, 1] - x[b0, 1])
     ez = 0.5 * (x[a1, 2] + x[b1, 2] - x[a0, 2] - x[b0, 2])
@@ -40,9 +37,18 @@ def shear_frame(x, a0, a1, a2, b0, b1, b2):
     ny = ez * gx - ex * gz
     nz = ex * gy - ey * gx
     inv = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
-    nx *= inv
-    ny *= inv
-    nz *= inv
+    return nx * inv, ny * inv, nz * inv
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def shear_frame(x, a0, a1, a2, b0, b1, b2):
+    """Unit normal n (A → B) of the current mid-plane and the shear frame (t1, t2).
+
+    x : (n, 3) positions [m]; a_k, b_k the node ids of the two faces. t1 is global x
+    projected on the face (global z when |n·x| ≥ 0.99), t2 = n × t1: a function of n only,
+    so the law depends neither on the node order nor on which tet is A.
+    """
+    nx, ny, nz = mid_plane_normal(x, a0, a1, a2, b0, b1, b2)
     if abs(nx) < 0.99:
         inv = 1.0 / math.sqrt(1.0 - nx * nx)
         t1x = (1.0 - nx * nx) * inv
@@ -160,3 +166,42 @@ def add_pair_force(f, na, nb, fx, fy, fz):
     f[nb, 0] -= fx
     f[nb, 1] -= fy
     f[nb, 2] -= fz
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, smin2, sig_n, tau_min2):
+    """True when no pair of an *intact* interface (D = 0 at its 3 pairs) can initiate, so
+    that its traction is K Δ at every pair (the law with D = 0, compression included).
+
+    Sufficient tests, cheapest first: K²|Δ|² ≤ σ_min² at every pair (no normal needed);
+    else, with the current mid-plane normal n, K δn ≤ σn and K²(|Δ|² − δn²) ≤ τ_min² at
+    every pair, which bounds the max-nominal-stress ratio r ≤ 1 since |δ1|, |δ2| ≤ |δ_T|
+    (keeps compressed intact faces off the full law: measured on the loaded sphere, where
+    most active interfaces are intact and pressed).
+
+    x : (n, 3) [m]; K [Pa/m]; smin2 = min(σn, τ1, τ2)² [Pa²]; sig_n [Pa];
+    tau_min2 = min(τ1, τ2)² [Pa²].
+    """
+    K2 = K * K
+    far = False
+    for k in range(3):
+        a = a0 if k == 0 else (a1 if k == 1 else a2)
+        b = b0 if k == 0 else (b1 if k == 1 else b2)
+        dx = x[b, 0] - x[a, 0]
+        dy = x[b, 1] - x[a, 1]
+        dz = x[b, 2] - x[a, 2]
+        if K2 * (dx * dx + dy * dy + dz * dz) > smin2:
+            far = True
+    if not far:
+        return True
+    nx, ny, nz = mid_plane_normal(x, a0, a1, a2, b0, b1, b2)
+    for k in range(3):
+        a = a0 if k == 0 else (a1 if k == 1 else a2)
+        b = b0 if k == 0 else (b1 if k == 1 else b2)
+        dx = x[b, 0] - x[a, 0]
+        dy = x[b, 1] - x[a, 1]
+        dz = x[b, 2] - x[a, 2]
+        dn = dx * nx + dy * ny + dz * nz
+        if K * dn > sig_n or K2 * (dx * dx + dy * dy + dz * dz - dn * dn) > tau_min2:
+            return False
+    return True

@@ -32,16 +32,18 @@ A fully failed point (D = 1) keeps the compressive penalty and friction: a conta
 as long as its sliding and opening stay below the face size (|δ_T|², δn² ≤ A₀); beyond
 that the pair no longer faces its partner and carries nothing (fragment contact acts).
 
-Fast path: an intact interface (D = 0 at its 3 points) with K|Δ_k| ≤ min(σn, τ1, τ2) at
-every point cannot initiate, and its traction is K Δ (no frame, no square root). Same
-result to round-off; the bench reports the share of interfaces that take it.
+Fast path: an intact interface (D = 0 at its 3 points) that cannot initiate carries K Δ at
+every point (no shear frame, no law): K|Δ_k| ≤ min(σn, τ1, τ2) at every point, or, with
+the current normal, K δn ≤ σn and K|δ_T| ≤ min(τ1, τ2) at every point
+(:func:`hpcfdem.fdem.cohesive_pair.intact_stays_elastic`: keeps pressed intact faces, most
+of a loaded grain, off the full law). Same result to round-off.
 """
 
 from __future__ import annotations
 
 from numba import njit
 
-from .cohesive_pair import add_pair_force, pair_law, shear_frame
+from .cohesive_pair import add_pair_force, intact_stays_elastic, pair_law, shear_frame
 
 
 @njit(cache=True, fastmath=True)
@@ -77,51 +79,28 @@ def interface_forces(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2, 
     inv_t2 = 1.0 / tau_2
     smin = min(sig_n, min(tau_1, tau_2))
     smin2 = smin * smin
+    tau_min2 = min(tau_1, tau_2) ** 2
     for q in range(ids.shape[0]):
         i = ids[q]
         a0, a1, a2 = iface[i, 0], iface[i, 1], iface[i, 2]
         b0, b1, b2 = iface[i, 3], iface[i, 4], iface[i, 5]
         K = stiff[i]
         w = area[i] * (1.0 / 3.0)
-        if dmg[i, 0] == 0.0 and dmg[i, 1] == 0.0 and dmg[i, 2] == 0.0:
-            # fast path: an intact interface whose every opening satisfies K|Δ| ≤ min
-            # strength cannot initiate (r ≤ K|Δ|/σ_min ≤ 1), and with D = 0 the traction is
-            # K Δ in every direction (compression too): no frame, no square root
-            u0x = x[b0, 0] - x[a0, 0]
-            u0y = x[b0, 1] - x[a0, 1]
-            u0z = x[b0, 2] - x[a0, 2]
-            u1x = x[b1, 0] - x[a1, 0]
-            u1y = x[b1, 1] - x[a1, 1]
-            u1z = x[b1, 2] - x[a1, 2]
-            u2x = x[b2, 0] - x[a2, 0]
-            u2y = x[b2, 1] - x[a2, 1]
-            u2z = x[b2, 2] - x[a2, 2]
-            s0 = u0x * u0x + u0y * u0y + u0z * u0z
-            s1 = u1x * u1x + u1y * u1y + u1z * u1z
-            s2 = u2x * u2x + u2y * u2y + u2z * u2z
-            lim = smin2 / (K * K)
-            if s0 <= lim and s1 <= lim and s2 <= lim:
-                wk = w * K
-                e_el += 0.5 * wk * (s0 + s1 + s2)
-                f[a0, 0] += wk * u0x
-                f[a0, 1] += wk * u0y
-                f[a0, 2] += wk * u0z
-                f[b0, 0] -= wk * u0x
-                f[b0, 1] -= wk * u0y
-                f[b0, 2] -= wk * u0z
-                f[a1, 0] += wk * u1x
-                f[a1, 1] += wk * u1y
-                f[a1, 2] += wk * u1z
-                f[b1, 0] -= wk * u1x
-                f[b1, 1] -= wk * u1y
-                f[b1, 2] -= wk * u1z
-                f[a2, 0] += wk * u2x
-                f[a2, 1] += wk * u2y
-                f[a2, 2] += wk * u2z
-                f[b2, 0] -= wk * u2x
-                f[b2, 1] -= wk * u2y
-                f[b2, 2] -= wk * u2z
-                continue
+        if (dmg[i, 0] == 0.0 and dmg[i, 1] == 0.0 and dmg[i, 2] == 0.0
+                and intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, smin2, sig_n,
+                                         tau_min2)):
+            # fast path: an intact interface that cannot initiate carries K Δ at every
+            # pair (compression too): no shear frame, no law
+            wk = w * K
+            for k in range(3):
+                na = iface[i, k]
+                nb = iface[i, 3 + k]
+                dx = x[nb, 0] - x[na, 0]
+                dy = x[nb, 1] - x[na, 1]
+                dz = x[nb, 2] - x[na, 2]
+                e_el += 0.5 * wk * (dx * dx + dy * dy + dz * dz)
+                add_pair_force(f, na, nb, wk * dx, wk * dy, wk * dz)
+            continue
         nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z = shear_frame(x, a0, a1, a2, b0, b1, b2)
         for k in range(3):
             na = iface[i, k]

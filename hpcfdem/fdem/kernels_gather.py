@@ -48,7 +48,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from .cohesive_pair import add_pair_force, pair_law, shear_frame
+from .cohesive_pair import add_pair_force, intact_stays_elastic, pair_law, shear_frame
 
 
 @njit(cache=True, inline="always")
@@ -118,36 +118,28 @@ def interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1,
     inv_t2 = 1.0 / tau_2
     smin = min(sig_n, min(tau_1, tau_2))
     smin2 = smin * smin
+    tau_min2 = min(tau_1, tau_2) ** 2
     for q in range(slots.shape[0]):
         i = slots[q]
         a0, a1, a2 = iface[i, 0], iface[i, 1], iface[i, 2]
         b0, b1, b2 = iface[i, 3], iface[i, 4], iface[i, 5]
         K = stiff[i]
         w = area[i] * (1.0 / 3.0)
-        if dmg[i, 0] == 0.0 and dmg[i, 1] == 0.0 and dmg[i, 2] == 0.0:
-            # fast path: an intact interface whose every opening satisfies K|Δ| ≤ min
-            # strength cannot initiate (r ≤ K|Δ|/σ_min ≤ 1), and with D = 0 the traction is
-            # K Δ in every direction (compression too): no frame, no square root
-            u0x = x[b0, 0] - x[a0, 0]
-            u0y = x[b0, 1] - x[a0, 1]
-            u0z = x[b0, 2] - x[a0, 2]
-            u1x = x[b1, 0] - x[a1, 0]
-            u1y = x[b1, 1] - x[a1, 1]
-            u1z = x[b1, 2] - x[a1, 2]
-            u2x = x[b2, 0] - x[a2, 0]
-            u2y = x[b2, 1] - x[a2, 1]
-            u2z = x[b2, 2] - x[a2, 2]
-            s0 = u0x * u0x + u0y * u0y + u0z * u0z
-            s1 = u1x * u1x + u1y * u1y + u1z * u1z
-            s2 = u2x * u2x + u2y * u2y + u2z * u2z
-            lim = smin2 / (K * K)
-            if s0 <= lim and s1 <= lim and s2 <= lim:
-                wk = w * K
-                e_el += 0.5 * wk * (s0 + s1 + s2)
-                _deliver(f, F, direct, i, 0, a0, b0, wk * u0x, wk * u0y, wk * u0z)
-                _deliver(f, F, direct, i, 1, a1, b1, wk * u1x, wk * u1y, wk * u1z)
-                _deliver(f, F, direct, i, 2, a2, b2, wk * u2x, wk * u2y, wk * u2z)
-                continue
+        if (dmg[i, 0] == 0.0 and dmg[i, 1] == 0.0 and dmg[i, 2] == 0.0
+                and intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, smin2, sig_n,
+                                         tau_min2)):
+            # fast path of the serial kernel: an intact interface that cannot initiate
+            # carries K Δ at every pair
+            wk = w * K
+            for k in range(3):
+                na = iface[i, k]
+                nb = iface[i, 3 + k]
+                dx = x[nb, 0] - x[na, 0]
+                dy = x[nb, 1] - x[na, 1]
+                dz = x[nb, 2] - x[na, 2]
+                e_el += 0.5 * wk * (dx * dx + dy * dy + dz * dz)
+                _deliver(f, F, direct, i, k, na, nb, wk * dx, wk * dy, wk * dz)
+            continue
         nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z = shear_frame(x, a0, a1, a2, b0, b1, b2)
         for k in range(3):
             na = iface[i, k]
