@@ -84,6 +84,10 @@ class PairTable:
     law every step from then on: it has damage, or one of its pairs once left the linear
     range); viol : (i,) uint8 bit masks of the pairs the linear kernel handed over;
     active : (a,) sorted active interface ids.
+
+    Built from the damage at the first split interface phase; from then on only the
+    kernels change the damage. Code that edits ``state.dmg`` of a running stepper must call
+    :meth:`Stepper.reset_interfaces` (a damaged interface must never take the linear path).
     """
 
     def __init__(self, state: State, cohesive):
@@ -228,6 +232,10 @@ class Stepper:
             if self._use_contact and not self.contact_on:
                 self.contact_on = True
                 self.contact_step = self.step_index
+
+    def reset_interfaces(self) -> None:
+        """Rebuild the interface table from the current damage (after editing state.dmg)."""
+        self._pairs = None
 
     def _interfaces_split(self):
         """Every interface in two kernels: intact pairs in their linear range pair by pair

@@ -115,3 +115,18 @@ def test_split_interface_path_equals_the_full_law_on_every_interface(mesh):
     np.testing.assert_allclose(f1, f2, rtol=0, atol=1e-9 * f2.max())
     # softening amplifies the round-off of the summation order: measured ≤ 3e-9 in D
     np.testing.assert_allclose(fast.damage, full.damage, rtol=0, atol=1e-7)
+
+
+def test_damage_edited_between_steps_is_taken_after_reset_interfaces(mesh):
+    """A damaged interface never takes the linear path: after editing state.dmg the table
+    is rebuilt (reset_interfaces) and the interface is computed by the full law."""
+    sc = load_scene(None, ["platens.max_displacement=1e-6"])
+    st = build_stepper(sc, mesh)
+    for _ in range(3):
+        st.step()
+    i = int(np.flatnonzero(st._pairs.lim >= 0)[0])
+    assert i not in st._pairs.active
+    st.state.dmg[i] = 0.5
+    st.reset_interfaces()
+    st.step()
+    assert i in st._pairs.active and st._pairs.lim[i] < 0
