@@ -1,8 +1,9 @@
 """``hpcfdem bench fdem``: seconds per explicit step of the full crush physics, one rank.
 
 Builds the cohesive sphere (interfaces on every internal face, platen contact), compiles
-and warms up the kernels, then times ``--steps`` steps twice: once plain (the figure) and
-once with per-phase timers (where the time goes). Prints one JSON object, with the
+and warms up the kernels, then times ``--repeats`` blocks of ``--steps`` steps plain (the
+figure: their median, and the fastest as ``s_per_step_min``) and one block with per-phase
+timers (where the time goes). Prints one JSON object, with the
 modelled bytes per step and the fraction of the STREAM triad bandwidth (measured in the
 same run) the step achieves (:mod:`hpcfdem.bench.traffic`). On a shared
 machine ``cpu_s_per_step`` (process CPU time) and ``load_average_1min`` say how much of
@@ -22,6 +23,9 @@ def register(sub) -> None:
     p.add_argument("--mesh", default="data/bench/sphere_5120.msh", help="tet or surface mesh")
     p.add_argument("--steps", type=int, default=200, help="timed steps (after warm-up)")
     p.add_argument("--warmup", type=int, default=20, help="untimed steps first")
+    p.add_argument("--repeats", type=int, default=3,
+                   help="timed blocks of --steps steps: s_per_step is their median, "
+                        "s_per_step_min the fastest (the machine's noise shows in the spread)")
     p.add_argument("--advance", type=int, default=0,
                    help="untimed crushing steps before timing (measure a loaded, damaged "
                         "state instead of the first steps)")
@@ -85,12 +89,16 @@ def run_bench(args) -> int:
         st.step()
     warm_s = time.perf_counter() - t0
     n = int(args.steps)
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    for _ in range(n):
-        st.step()
-    wall = time.perf_counter() - t0
-    cpu = time.process_time() - c0
+    walls, cpus = [], []
+    for _ in range(max(int(getattr(args, "repeats", 1)), 1)):
+        t0 = time.perf_counter()
+        c0 = time.process_time()
+        for _ in range(n):
+            st.step()
+        walls.append((time.perf_counter() - t0) / n)
+        cpus.append((time.process_time() - c0) / n)
+    wall = float(np.median(walls)) * n
+    cpu = float(np.median(cpus)) * n
     st.timing = True
     st.clock = time.process_time  # CPU time per phase: waiting for the CPU not counted
     for _ in range(n):
@@ -114,6 +122,8 @@ def run_bench(args) -> int:
         "surface_nodes": int(s.snodes.size),
         "steps": n,
         "s_per_step": s_per_step,
+        "s_per_step_min": float(min(walls)),
+        "s_per_step_repeats": walls,
         "cpu_s_per_step": cpu / n,
         "load_average_1min": os.getloadavg()[0],
         "element_steps_per_s": (s.n_tets + s.n_interfaces) / s_per_step,
