@@ -4,7 +4,10 @@ scene.load_scene(path, overrides) -> Scene    the frozen config (TOML, unknown k
 solver.crush(scene, mesh=None) -> CrushResult  the one-call API (mesh: path/Surface/TetMesh)
 solver.build_stepper(scene, mesh) -> Stepper   the step in phases, for drivers and benches
 state.build_state(topo, ...) -> State          flat arrays of a run
-kernels / kernels_cohesive / contact           numba kernels (tets, interfaces, contact)
+kernels_split                                  vectorised tet and leapfrog kernels (the step)
+kernels / kernels_cohesive / kernels_gather    reference tet kernels; interface kernels
+                                               (serial, per slot); cohesive_pair: the law
+contact / damping                              platen and fragment contact; relative damping
 timestep.stable_time_step(...)                 computed dt and the constraint that set it
 fragments.fragment_labels(...)                 connected components through unfailed faces
 energy.EnergyLedger                            energies, dissipations, balance error

@@ -127,6 +127,7 @@ class PairTable:
         return q, pairs.astype(np.int64)
 
     def nbytes(self) -> int:
+        """Bytes held by the table's arrays."""
         return int(self.ia.nbytes + self.ib.nbytes + self.wk.nbytes + self.lim.nbytes
                    + self.viol.nbytes + self.active.nbytes)
 
