@@ -41,15 +41,21 @@ of a loaded grain, off the full law). Same result to round-off.
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
-from .cohesive_pair import add_pair_force, intact_stays_elastic, pair_law, shear_frame
+from .kernels_gather import interface_forces_slots
 
 
 @njit(cache=True, fastmath=True)
 def interface_forces(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2, gc,
                      mu_f, dmg, slip, f):
     """Cohesive forces of the interfaces ``ids``, added into f; damage updated in place.
+
+    The full law of :func:`hpcfdem.fdem.kernels_gather.interface_forces_slots` with every
+    node direct (one loop for the serial and the domain-decomposed step). This entry
+    allocates its flags per call: the reference API for tests and small drivers; the
+    solver calls the slot kernel with preallocated flags.
 
     Parameters
     ----------
@@ -70,51 +76,10 @@ def interface_forces(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2, 
     (elastic energy [J], fracture dissipation of this call [J], friction dissipation of
      this call [J], number of node pairs that reached D = 1 in this call)
     """
-    e_el = 0.0
-    d_frac = 0.0
-    d_fric = 0.0
-    n_new_failed = 0
-    inv_sn = 1.0 / sig_n
-    inv_t1 = 1.0 / tau_1
-    inv_t2 = 1.0 / tau_2
-    smin = min(sig_n, min(tau_1, tau_2))
-    smin2 = smin * smin
-    tau_min2 = min(tau_1, tau_2) ** 2
-    for q in range(ids.shape[0]):
-        i = ids[q]
-        a0, a1, a2 = iface[i, 0], iface[i, 1], iface[i, 2]
-        b0, b1, b2 = iface[i, 3], iface[i, 4], iface[i, 5]
-        K = stiff[i]
-        w = area[i] * (1.0 / 3.0)
-        if (dmg[i, 0] == 0.0 and dmg[i, 1] == 0.0 and dmg[i, 2] == 0.0
-                and intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, smin2, sig_n,
-                                         tau_min2)):
-            # fast path: an intact interface that cannot initiate carries K Δ at every
-            # pair (compression too): no shear frame, no law
-            wk = w * K
-            for k in range(3):
-                na = iface[i, k]
-                nb = iface[i, 3 + k]
-                dx = x[nb, 0] - x[na, 0]
-                dy = x[nb, 1] - x[na, 1]
-                dz = x[nb, 2] - x[na, 2]
-                e_el += 0.5 * wk * (dx * dx + dy * dy + dz * dz)
-                add_pair_force(f, na, nb, wk * dx, wk * dy, wk * dz)
-            continue
-        nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z = shear_frame(x, a0, a1, a2, b0, b1, b2)
-        for k in range(3):
-            na = iface[i, k]
-            nb = iface[i, 3 + k]
-            carries, tx, ty, tz, e, dfr, dfc, nf = pair_law(
-                x, na, nb, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area[i],
-                inv_sn, inv_t1, inv_t2, gc, mu_f, dmg, slip, i, k)
-            e_el += e
-            d_frac += dfr
-            d_fric += dfc
-            n_new_failed += nf
-            if carries:
-                add_pair_force(f, na, nb, w * tx, w * ty, w * tz)
-    return e_el, d_frac, d_fric, n_new_failed
+    alldir = np.ones(iface.shape[0], np.bool_)
+    return interface_forces_slots(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2,
+                                  gc, mu_f, dmg, slip, alldir, np.zeros((1, 3, 4)),
+                                  np.zeros((1, 6), np.bool_), f)
 
 
 @njit(cache=True, fastmath=True)

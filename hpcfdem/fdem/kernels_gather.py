@@ -52,37 +52,41 @@ from .cohesive_pair import add_pair_force, intact_stays_elastic, pair_law, shear
 
 
 @njit(cache=True, inline="always")
-def _deliver_nothing(F, direct, i, k):
+def _deliver_nothing(F, direct, alldir, i, k):
     """Pair k of slot i carries no force: F[i, k] = 0 where a node gathers it."""
-    if not (direct[i, k] and direct[i, 3 + k]):
+    if not alldir[i] and not (direct[i, k] and direct[i, 3 + k]):
         F[i, k, 0] = 0.0
         F[i, k, 1] = 0.0
         F[i, k, 2] = 0.0
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def _deliver(f, F, direct, i, k, na, nb, wx, wy, wz):
+def _deliver(f, F, direct, alldir, i, k, na, nb, wx, wy, wz):
     """Force (wx, wy, wz) on side A's node na of pair k of slot i, its opposite on nb:
-    straight into f for direct nodes (the serial scatter), into F[i, k] otherwise."""
-    da = direct[i, k]
-    db = direct[i, 3 + k]
-    if da:
-        f[na, 0] += wx
-        f[na, 1] += wy
-        f[na, 2] += wz
-    if db:
-        f[nb, 0] -= wx
-        f[nb, 1] -= wy
-        f[nb, 2] -= wz
-    if not (da and db):
-        F[i, k, 0] = wx
-        F[i, k, 1] = wy
-        F[i, k, 2] = wz
+    straight into f where the whole slot is direct (``alldir``, the common case: no
+    per-pair test) or the node is direct (the serial scatter), into F otherwise."""
+    if alldir[i]:
+        add_pair_force(f, na, nb, wx, wy, wz)
+    else:
+        da = direct[i, k]
+        db = direct[i, 3 + k]
+        if da:
+            f[na, 0] += wx
+            f[na, 1] += wy
+            f[na, 2] += wz
+        if db:
+            f[nb, 0] -= wx
+            f[nb, 1] -= wy
+            f[nb, 2] -= wz
+        if not (da and db):
+            F[i, k, 0] = wx
+            F[i, k, 1] = wy
+            F[i, k, 2] = wz
 
 
 @njit(cache=True, fastmath=True)
 def interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1, tau_2, gc,
-                           mu_f, dmg, slip, F, direct, f):
+                           mu_f, dmg, slip, alldir, F, direct, f):
     """Cohesive forces of the interfaces in ``slots``: scattered into f for the nodes flagged
     ``direct``, kept in F for the others; damage and slip updated in place.
 
@@ -97,8 +101,10 @@ def interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1,
     mu_f : friction coefficient on damaged points in compression
     dmg : (q, 3) damage per node pair, updated in place (irreversible)
     slip : (q, 3, 2) accumulated tangential slip per node pair [m] (history, in place)
-    F : (q, 3, 3) output: F[slot, k] force on side A's node k [N] (side B: −F), written
-        unless both nodes of pair k are direct
+    alldir : (q,) bool, every node of the slot is direct (plain scatter; the serial step
+        passes all True, and then F and direct are never read: (1, 3, c) / (1, 6) will do)
+    F : (q, 3, c) output: F[slot, k, :3] force on side A's node k [N] (side B: −F),
+        written unless both nodes of pair k are direct
     direct : (q, 6) bool, node column c of the slot takes its force straight into f (all of
         that node's interfaces are in one ascending list computed here; see
         :func:`hpcfdem.parallel.domain.direct_scatter_mask`)
@@ -138,7 +144,7 @@ def interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1,
                 dy = x[nb, 1] - x[na, 1]
                 dz = x[nb, 2] - x[na, 2]
                 e_el += 0.5 * wk * (dx * dx + dy * dy + dz * dz)
-                _deliver(f, F, direct, i, k, na, nb, wk * dx, wk * dy, wk * dz)
+                _deliver(f, F, direct, alldir, i, k, na, nb, wk * dx, wk * dy, wk * dz)
             continue
         nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z = shear_frame(x, a0, a1, a2, b0, b1, b2)
         for k in range(3):
@@ -152,9 +158,9 @@ def interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1,
             d_fric += dfc
             n_new_failed += nf
             if carries:
-                _deliver(f, F, direct, i, k, na, nb, w * tx, w * ty, w * tz)
+                _deliver(f, F, direct, alldir, i, k, na, nb, w * tx, w * ty, w * tz)
             else:
-                _deliver_nothing(F, direct, i, k)
+                _deliver_nothing(F, direct, alldir, i, k)
     return e_el, d_frac, d_fric, n_new_failed
 
 
@@ -273,11 +279,11 @@ def add_mapped(f, src, dst_rows, src_rows):
 
 
 @njit(cache=True, inline="always")
-def _deliver_cat(f, F, direct, i, k, na, nb, wx, wy, wz, cat):
+def _deliver_cat(f, F, direct, alldir, i, k, na, nb, wx, wy, wz, cat):
     """:func:`_deliver` with the category of the entry stored in F[i, k, 3] (where F is
     written: a pair whose two nodes are direct touches F not at all)."""
-    _deliver(f, F, direct, i, k, na, nb, wx, wy, wz)
-    if not (direct[i, k] and direct[i, 3 + k]):
+    _deliver(f, F, direct, alldir, i, k, na, nb, wx, wy, wz)
+    if not alldir[i] and not (direct[i, k] and direct[i, 3 + k]):
         F[i, k, 3] = cat
 
 
@@ -303,7 +309,6 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, slots, alldir, F, direct, f, vi
             continue
         w = wk[i]
         bits = 0
-        plain = alldir[i]
         for k in range(3):
             a = ia[i, k]
             b = ib[i, k]
@@ -313,10 +318,7 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, slots, alldir, F, direct, f, vi
             s2 = dx * dx + dy * dy + dz * dz
             if s2 <= lq:
                 e += 0.5 * w * s2
-                if plain:
-                    add_pair_force(f, a, b, w * dx, w * dy, w * dz)
-                else:
-                    _deliver_cat(f, F, direct, i, k, a, b, w * dx, w * dy, w * dz, 0.0)
+                _deliver_cat(f, F, direct, alldir, i, k, a, b, w * dx, w * dy, w * dz, 0.0)
             else:
                 bits |= 1 << k
         if bits:
@@ -327,7 +329,7 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, slots, alldir, F, direct, f, vi
 
 @njit(cache=True, fastmath=True)
 def pair_list_forces_slots(x, iface, pairs, area, stiff, sig_n, tau_1, tau_2, gc, mu_f, dmg,
-                           slip, F, direct, f):
+                           slip, alldir, F, direct, f):
     """Full cohesive law of single node pairs ``pairs`` (pair p is pair p mod 3 of slot
     p div 3): the pairs a step hands over from the linear kernel to the full law, the
     other pairs of their interfaces having been computed linearly in the same step.
@@ -361,10 +363,10 @@ def pair_list_forces_slots(x, iface, pairs, area, stiff, sig_n, tau_1, tau_2, gc
         d_fric += dfc
         n_new_failed += nf
         if carries:
-            _deliver_cat(f, F, direct, i, k, na, nb, w * tx, w * ty, w * tz, 2.0)
+            _deliver_cat(f, F, direct, alldir, i, k, na, nb, w * tx, w * ty, w * tz, 2.0)
         else:
-            _deliver_nothing(F, direct, i, k)
-            if not (direct[i, k] and direct[i, 3 + k]):
+            _deliver_nothing(F, direct, alldir, i, k)
+            if not alldir[i] and not (direct[i, k] and direct[i, 3 + k]):
                 F[i, k, 3] = 2.0
     return e_el, d_frac, d_fric, n_new_failed
 

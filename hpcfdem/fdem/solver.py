@@ -48,7 +48,7 @@ from .energy import EnergyLedger, alarm_floor, initial_energy
 from .fragments import fragment_labels, fragment_volumes
 from .kernels import min_det_f, tet_cauchy_stress, tet_forces, von_mises
 from .kernels_cohesive import interface_forces, linear_pair_forces
-from .kernels_gather import pair_list_forces_slots
+from .kernels_gather import interface_forces_slots, pair_list_forces_slots
 from .kernels_split import leapfrog_split, tet_forces_split
 from .scene import Scene
 from .state import State, build_state, state_bytes
@@ -186,8 +186,11 @@ class Stepper:
         self._frag = None
         self._p_visc = 0.0
         self._pairs: PairTable | None = None  # built at the first split interface phase
-        self._all_direct: np.ndarray | None = None
+        # delivery of the slot kernels in a serial step: every node direct (so F and the
+        # per-node flags are never read; allocated once, at the first interface phase)
+        self._alldir: np.ndarray | None = None
         self._no_F = np.zeros((1, 3, 4))
+        self._no_direct = np.zeros((1, 6), bool)
         if not state.shared and not np.array_equal(state.tets[:, 1:2] - state.tets[:, :1],
                                                     np.full((state.n_tets, 1), state.n_tets)):
             raise SimulationError("split state: tets must be numbered vertex-major "
@@ -252,18 +255,18 @@ class Stepper:
         e, nv = linear_pair_forces(s.x.T, pt.ia, pt.ib, pt.wk, pt.lim, s.f.T, pt.viol)
         dfr = dfc = 0.0
         newf = 0
-        args = (c.sigma_n, c.tau_1, c.tau_2, c.gc, c.friction, s.dmg, s.slip, s.f)
+        if self._alldir is None:
+            self._alldir = np.ones(s.n_interfaces, bool)
+        law = (c.sigma_n, c.tau_1, c.tau_2, c.gc, c.friction, s.dmg, s.slip, self._alldir,
+               self._no_F, self._no_direct, s.f)
         if pt.active.size:
-            e2, dfr, dfc, newf = interface_forces(s.x, s.iface, pt.active, s.area, s.stiff,
-                                                  s.frame_cs, *args)
+            e2, dfr, dfc, newf = interface_forces_slots(s.x, s.iface, pt.active, s.area,
+                                                        s.stiff, s.frame_cs, *law)
             e += e2
         if nv:
             flagged, pairs = pt.handed_over()
-            if self._all_direct is None:  # every node takes its forces into f
-                self._all_direct = np.ones((s.n_interfaces, 6), bool)
-            e3, dfr3, dfc3, newf3 = pair_list_forces_slots(
-                s.x, s.iface, pairs, s.area, s.stiff, *args[:-1], self._no_F, self._all_direct,
-                s.f)
+            e3, dfr3, dfc3, newf3 = pair_list_forces_slots(s.x, s.iface, pairs, s.area,
+                                                           s.stiff, *law)
             e += e3
             dfr += dfr3
             dfc += dfc3

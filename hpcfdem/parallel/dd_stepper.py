@@ -299,7 +299,8 @@ class ParallelStepper(Stepper):
                                          self._alldir, F, direct, s.f, pt.viol)
         dfr = dfc = 0.0
         newf = 0
-        law = (c.sigma_n, c.tau_1, c.tau_2, c.gc, c.friction, s.dmg, s.slip, F, direct, s.f)
+        law = (c.sigma_n, c.tau_1, c.tau_2, c.gc, c.friction, s.dmg, s.slip, self._alldir, F,
+               direct, s.f)
         act = pt.active_in(slots)
         if act.size:
             e2, dfr, dfc, newf = interface_forces_slots(s.x, s.iface, act, s.area, s.stiff,

@@ -95,11 +95,12 @@ def test_one_force_evaluation_rank_by_rank_is_bitwise_serial(grain, nranks):
             else:  # every node gathers
                 direct, g = np.zeros((s.n_interfaces, 6), bool), np.arange(d.n_owned)
             gathered.append(g)
+            alldir = direct.all(axis=1)  # slots whose 6 nodes all scatter: the plain path
             dmg, slip = s.dmg.copy(), s.slip.copy()
             interface_forces_slots(s.x, s.iface, d.plan.interior_slots, s.area, s.stiff,
-                                   s.frame_cs, *args, dmg, slip, Fd, direct, s.f)
+                                   s.frame_cs, *args, dmg, slip, alldir, Fd, direct, s.f)
             interface_forces_slots(s.x, s.iface, d.plan.halo_slots, s.area, s.stiff,
-                                   s.frame_cs, *args, dmg, slip, Fd, direct, s.f)
+                                   s.frame_cs, *args, dmg, slip, alldir, Fd, direct, s.f)
             cs = d.plan.compute_slots
             dmg_g[s.ids[cs]] = dmg[cs]
             slip_g[s.ids[cs]] = slip[cs]
