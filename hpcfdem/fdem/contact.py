@@ -213,11 +213,13 @@ def build_candidates(x, faces, face_orig, face_frag, cnodes, node_orig, node_fra
 
 @njit(cache=True, fastmath=True)
 def contact_forces(x, faces, cand_node, cand_face, kc, d_max, armed, arm_tol, f):
-    """Narrow phase: frictionless node-to-face penalty on the candidate pairs.
+    """Narrow phase: frictionless node-to-face penalty on the candidate pairs: the
+    normal part of :func:`contact_forces_friction` (μ = 0; velocities not read). A
+    reference entry for tests and drivers (it allocates the unused spring history).
 
     Parameters
     ----------
-    x, v, f : (n, 3) positions, velocities, forces (accumulated)
+    x, f : (n, 3) positions [m], forces (accumulated) [N]
     faces : (m, 3) contact faces (outward);  cand_node, cand_face : (k,) candidate pairs
     kc : penalty stiffness per contact [N/m]
     d_max : (m,) deepest penetration treated per face [m] (half its tet's height)
@@ -229,68 +231,9 @@ def contact_forces(x, faces, cand_node, cand_face, kc, d_max, armed, arm_tol, f)
     -------
     (penalty energy [J], number of active contacts)
     """
-    e = 0.0
-    nact = 0
-    for q in range(cand_node.shape[0]):
-        s = cand_node[q]
-        fi = cand_face[q]
-        i0, i1, i2 = faces[fi, 0], faces[fi, 1], faces[fi, 2]
-        e1x = x[i1, 0] - x[i0, 0]
-        e1y = x[i1, 1] - x[i0, 1]
-        e1z = x[i1, 2] - x[i0, 2]
-        e2x = x[i2, 0] - x[i0, 0]
-        e2y = x[i2, 1] - x[i0, 1]
-        e2z = x[i2, 2] - x[i0, 2]
-        nx = e1y * e2z - e1z * e2y
-        ny = e1z * e2x - e1x * e2z
-        nz = e1x * e2y - e1y * e2x
-        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
-        if nn == 0.0:
-            continue
-        nx /= nn
-        ny /= nn
-        nz /= nn
-        rx = x[s, 0] - x[i0, 0]
-        ry = x[s, 1] - x[i0, 1]
-        rz = x[s, 2] - x[i0, 2]
-        d = rx * nx + ry * ny + rz * nz
-        if d >= -arm_tol:
-            armed[q] = 1
-        if armed[q] == 0 or d >= 0.0 or d < -d_max[fi]:
-            continue
-        # barycentric coordinates of the projection
-        px = rx - d * nx
-        py = ry - d * ny
-        pz = rz - d * nz
-        d00 = e1x * e1x + e1y * e1y + e1z * e1z
-        d01 = e1x * e2x + e1y * e2y + e1z * e2z
-        d11 = e2x * e2x + e2y * e2y + e2z * e2z
-        d20 = px * e1x + py * e1y + pz * e1z
-        d21 = px * e2x + py * e2y + pz * e2z
-        den = d00 * d11 - d01 * d01
-        wb = (d11 * d20 - d01 * d21) / den
-        wc = (d00 * d21 - d01 * d20) / den
-        wa = 1.0 - wb - wc
-        if wa < 0.0 or wb < 0.0 or wc < 0.0:
-            continue
-        nact += 1
-        fn = -kc * d  # > 0
-        e += 0.5 * kc * d * d
-        fx = fn * nx
-        fy = fn * ny
-        fz = fn * nz
-        f[s, 0] += fx
-        f[s, 1] += fy
-        f[s, 2] += fz
-        f[i0, 0] -= wa * fx
-        f[i0, 1] -= wa * fy
-        f[i0, 2] -= wa * fz
-        f[i1, 0] -= wb * fx
-        f[i1, 1] -= wb * fy
-        f[i1, 2] -= wb * fz
-        f[i2, 0] -= wc * fx
-        f[i2, 1] -= wc * fy
-        f[i2, 2] -= wc * fz
+    ut = np.zeros((cand_node.shape[0], 3))
+    e, nact, _ = contact_forces_friction(x, x, faces, cand_node, cand_face, kc, d_max, armed,
+                                         arm_tol, 0.0, 0.0, ut, f)
     return e, nact
 
 
