@@ -1,8 +1,10 @@
-r"""Numba kernel of the 6-node cohesive interfaces (bilinear, intrinsic).
+r"""The 6-node cohesive interfaces (bilinear, intrinsic): the law, and the serial kernels.
 
-The kernel takes the *list of interfaces to compute* (``ids``) as an argument, so a
-domain-decomposed driver calls the same function on its interior list and, after the
-ghost exchange, on its halo list (ghost nodes are just more rows of ``x``/``v``/``f``).
+``linear_pair_forces`` is the serial step's stream over intact pairs in their linear
+range; ``interface_forces`` is the reference entry of the full law on an interface list,
+whose loop is :func:`hpcfdem.fdem.kernels_gather.interface_forces_slots` (one loop for the
+serial and the domain-decomposed step) and whose pair law is
+:mod:`hpcfdem.fdem.cohesive_pair`. The equations:
 
 Geometry (current configuration, one interface, nodes a_k on tet A, b_k on tet B)::
 
