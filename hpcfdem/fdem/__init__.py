@@ -12,4 +12,6 @@ timestep.stable_time_step(...)                 computed dt and the constraint th
 fragments.fragment_labels(...)                 connected components through unfailed faces
 energy.EnergyLedger                            energies, dissipations, balance error
 output.write_outputs(result, dir, scene)       summary.json, curve.csv/.h5, VTU fields
+static_reference.platen_forces_static(...)     implicit linear T4/T10 platen solve (the
+                                               independent reference of the Hertz runs)
 """
