@@ -10,6 +10,11 @@ round by round so that both see the same machine; each figure is the fastest rou
 * interfaces: the full law with its per-interface fast path on every interface, scattering
   into (n, 3) rows in 4k + j numbering, against the split phase (linear kernel per
   interface + full law on the active ones, ``Stepper.interface_phase``);
+* full_law: the full law on the *active* interfaces (those the split phase hands to it),
+  the scalar per-interface kernel (``interface_forces_slots``) against the block kernel
+  (``interface_forces_blocks``: gather, branch-free vectorised law, scatter); it matters
+  once the grain is loaded (``--advance 8000`` reaches D = 16 µm on sphere_5120 at the
+  default 2 nm per step, 58 k active interfaces);
 * integrate: the leapfrog on C-ordered (n, 3) rows against ``leapfrog_split`` on the
   component-major storage.
 """
@@ -47,6 +52,7 @@ def run_bench(args) -> int:
 
     from ..fdem.kernels import leapfrog, tet_forces
     from ..fdem.kernels_cohesive import interface_forces
+    from ..fdem.kernels_gather import interface_forces_blocks, interface_forces_slots
     from ..fdem.kernels_split import leapfrog_split, tet_forces_split
     from ..fdem.scene import load_scene
     from ..fdem.solver import build_stepper
@@ -73,6 +79,16 @@ def run_bench(args) -> int:
     xs, vs, fs = s.x.copy(order="F"), s.v.copy(order="F"), s.f.copy(order="F")
     dt = 1e-30  # integration timed without moving anything measurable
 
+    active = st._pairs.active if st._pairs is not None else np.zeros(0, np.int64)
+    alldir = np.ones(s.n_interfaces, bool)
+    no_f, no_d = np.zeros((1, 3, 4)), np.zeros((1, 6), bool)
+
+    def full_law(kernel):
+        dm, sl, ff = s.dmg.copy(), s.slip.copy(), np.zeros(s.x.shape, order="F")
+        return lambda: kernel(s.x, s.iface, active, s.area, s.stiff, s.frame_cs, c.sigma_n,
+                              c.tau_1, c.tau_2, c.gc, c.friction, dm, sl, alldir, no_f, no_d,
+                              ff)
+
     def rows_leapfrog():
         leapfrog(xr, vr, fr, inv_r, dt, 0.0)  # the reference kernel on C-ordered rows
 
@@ -88,6 +104,10 @@ def run_bench(args) -> int:
                 xr, iface_r, s.ids, s.area, s.stiff, s.frame_cs, c.sigma_n, c.tau_1, c.tau_2,
                 c.gc, c.friction, dmg, slip, fr),
             "after_split_phase": st.interface_phase,
+        },
+        "full_law": {
+            "before_scalar": full_law(interface_forces_slots),
+            "after_blocks": full_law(interface_forces_blocks),
         },
         "integrate": {
             "before_rows": rows_leapfrog,

@@ -10,8 +10,10 @@ inlined by LLVM). The law is documented in :mod:`hpcfdem.fdem.kernels_cohesive`.
 Public
 ------
 shear_frame(x, a0, a1, a2, b0, b1, b2) -> (nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z)
+pair_law_values(dx, dy, dz, frame..., K, w, area_i, inv_*, gc, mu_f, D, s0, s1)
+    -> (carries, tx, ty, tz, e_el, d_frac, d_fric, failed, D, s0, s1)   branch-free, on values
 pair_law(x, na, nb, frame..., K, w, area_i, inv_sn, inv_t1, inv_t2, gc, mu_f, dmg, slip,
-         i, k) -> (carries, tx, ty, tz, e_el, d_frac, d_fric, n_failed)
+         i, k) -> (carries, tx, ty, tz, e_el, d_frac, d_fric, n_failed)   the same on arrays
 add_pair_force(f, na, nb, fx, fy, fz)   f[na] += (fx, fy, fz), f[nb] −= the same
 mid_plane_normal(x, a0, a1, a2, b0, b1, b2) -> (nx, ny, nz)
 intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, smin2, sig_n, tau_min2) -> bool
@@ -65,11 +67,96 @@ def shear_frame(x, a0, a1, a2, b0, b1, b2):
     return nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z
 
 
-@njit(cache=True, fastmath=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
+def pair_law_values(dx, dy, dz, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area_i,
+                    inv_sn, inv_t1, inv_t2, gc, mu_f, D, s0, s1):
+    """The law of one node pair on values, without branches (both sides of every test are
+    computed and a select keeps one), so that the block kernel
+    (:func:`hpcfdem.fdem.kernels_gather.interface_forces_blocks`) vectorises it over
+    interfaces; :func:`pair_law` is this on arrays.
+
+    Δ = (dx, dy, dz) = x[nb] − x[na] [m]; n, t1, t2 the frame; K [Pa/m]; w = A₀/3 [m²];
+    area_i = A₀ [m²]; inv_* inverse strengths [1/Pa]; gc [J/m²]; mu_f friction
+    coefficient; D the pair's damage, (s0, s1) its accumulated slip [m].
+
+    Returns
+    -------
+    (carries, tx, ty, tz [Pa] on side A (zero where it does not carry), elastic energy
+     [J], fracture dissipation [J], friction dissipation [J], 1.0 if the pair reached
+     D = 1 now else 0.0, new D, new s0, new s1)
+    """
+    dn = dx * nx + dy * ny + dz * nz
+    d1 = dx * t1x + dy * t1y + dz * t1z
+    d2 = dx * t2x + dy * t2y + dz * t2z
+    dnp = dn if dn > 0.0 else 0.0
+    a1r = abs(d1)
+    a2r = abs(d2)
+    r = dnp * inv_sn
+    r = a1r * inv_t1 if a1r * inv_t1 > r else r
+    r = a2r * inv_t2 if a2r * inv_t2 > r else r
+    r *= K
+    sq = dnp * dnp + d1 * d1 + d2 * d2
+    # initiation (max nominal stress) and linear softening
+    init = (D < 1.0) & (r > 1.0)
+    # the discarded lanes divide by safe values (r > 1 implies |Δ| > 0)
+    rr = r if init else 2.0
+    dm = math.sqrt(sq) if init else 1.0
+    dm0 = dm / rr
+    dmf = 2.0 * gc / (K * dm0)
+    Dt = dmf * (dm - dm0) / (dm * (dmf - dm0))
+    Dt = 1.0 if Dt > 1.0 else Dt
+    grow = init & (Dt > D)
+    d_frac = w * 0.5 * K * sq * (Dt - D) if grow else 0.0
+    nf = 1.0 if grow & (Dt >= 1.0) else 0.0
+    D = Dt if grow else D
+    # a failed pair that slid or flew further apart than the face size no longer faces its
+    # partner: no force, fragment contact (node-to-face) takes over
+    gone = (D >= 1.0) & ((d1 * d1 + d2 * d2 > area_i) | (dn * dn > area_i))
+    soft = (1.0 - D) * K
+    tn = soft * dn if dn > 0.0 else K * dn
+    t1 = soft * d1
+    t2 = soft * d2
+    tx = tn * nx + t1 * t1x + t2 * t2x
+    ty = tn * ny + t1 * t1y + t2 * t2y
+    tz = tn * nz + t1 * t1z + t2 * t2z
+    # friction on the damaged fraction D in compression: a tangential spring K about the
+    # accumulated slip, capped at μ|tn| (Alfano & Sacco 2006)
+    fric = (dn < 0.0) & (D > 0.0) & (mu_f > 0.0)
+    g1 = d1 - s0
+    g2 = d2 - s1
+    cap = mu_f * (-tn)
+    mag = K * math.sqrt(g1 * g1 + g2 * g2)
+    slips = fric & (mag > cap)
+    sc = cap / (mag if slips else 1.0)
+    d_fric = D * w * cap * (mag - cap) / K if slips & (not gone) else 0.0
+    g1 = g1 * sc if slips else g1
+    g2 = g2 * sc if slips else g2
+    fx = tx + D * K * (g1 * t1x + g2 * t2x)
+    fy = ty + D * K * (g1 * t1y + g2 * t2y)
+    fz = tz + D * K * (g1 * t1z + g2 * t2z)
+    e_fr = w * 0.5 * (K * dn * dn + soft * (d1 * d1 + d2 * d2) + D * K * (g1 * g1 + g2 * g2))
+    e_cl = w * 0.5 * (K * dn * dn + soft * (d1 * d1 + d2 * d2))
+    e_op = w * 0.5 * soft * sq
+    e = e_fr if fric else (e_cl if dn < 0.0 else e_op)
+    # slip history: the slid position where the spring slips, the opening where the
+    # spring is unstretched (open or frictionless damaged pair) or the pair has left
+    n0 = d1 - g1 if slips else s0
+    n1 = d2 - g2 if slips else s1
+    reset = ((not fric) & (D > 0.0)) | gone
+    n0 = d1 if reset else n0
+    n1 = d2 if reset else n1
+    carries = not gone
+    return (carries, (fx if fric else tx) if carries else 0.0,
+            (fy if fric else ty) if carries else 0.0, (fz if fric else tz) if carries else 0.0,
+            e if carries else 0.0, d_frac, d_fric, nf, D, n0, n1)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def pair_law(x, na, nb, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area_i, inv_sn,
              inv_t1, inv_t2, gc, mu_f, dmg, slip, i, k):
     """Traction of node pair k of interface i (nodes na on side A, nb on side B) at the
-    opening Δ = x[nb] − x[na] [m]; x : (n, 3) positions [m].
+    opening Δ = x[nb] − x[na] [m]; x : (n, 3) positions [m]: :func:`pair_law_values` on
+    arrays.
 
     K penalty [Pa/m]; w = A₀/3 the pair's area weight [m²]; area_i = A₀ [m²]; inv_* the
     inverse strengths [1/Pa]; gc [J/m²]; mu_f friction coefficient; dmg (i, 3) and slip
@@ -81,80 +168,14 @@ def pair_law(x, na, nb, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area_i, 
      traction on side A [Pa] (side B gets −t), elastic energy [J], fracture dissipation
      [J], friction dissipation [J], 1 if the pair reached D = 1 now else 0)
     """
-    dx = x[nb, 0] - x[na, 0]
-    dy = x[nb, 1] - x[na, 1]
-    dz = x[nb, 2] - x[na, 2]
-    dn = dx * nx + dy * ny + dz * nz
-    d1 = dx * t1x + dy * t1y + dz * t1z
-    d2 = dx * t2x + dy * t2y + dz * t2z
-    dnp = dn if dn > 0.0 else 0.0
-    D = dmg[i, k]
-    a1r = abs(d1)
-    a2r = abs(d2)
-    r = dnp * inv_sn
-    if a1r * inv_t1 > r:
-        r = a1r * inv_t1
-    if a2r * inv_t2 > r:
-        r = a2r * inv_t2
-    r *= K
-    sq = dnp * dnp + d1 * d1 + d2 * d2
-    e_el = 0.0
-    d_frac = 0.0
-    d_fric = 0.0
-    n_failed = 0
-    if D < 1.0 and r > 1.0:
-        dm = math.sqrt(sq)
-        dm0 = dm / r
-        dmf = 2.0 * gc / (K * dm0)
-        Dt = dmf * (dm - dm0) / (dm * (dmf - dm0))
-        if Dt > 1.0:
-            Dt = 1.0
-        if Dt > D:
-            d_frac = w * 0.5 * K * sq * (Dt - D)
-            if Dt >= 1.0:
-                n_failed = 1
-            D = Dt
-            dmg[i, k] = D
-    if D >= 1.0 and (d1 * d1 + d2 * d2 > area_i or dn * dn > area_i):
-        # a failed pair slid or flew further apart than the face size: it no longer faces
-        # its partner, fragment contact (node-to-face) takes over
-        slip[i, k, 0] = d1
-        slip[i, k, 1] = d2
-        return False, 0.0, 0.0, 0.0, 0.0, d_frac, 0.0, n_failed
-    soft = (1.0 - D) * K
-    tn = soft * dn if dn > 0.0 else K * dn
-    t1 = soft * d1
-    t2 = soft * d2
-    tx = tn * nx + t1 * t1x + t2 * t2x
-    ty = tn * ny + t1 * t1y + t2 * t2y
-    tz = tn * nz + t1 * t1z + t2 * t2z
-    if dn < 0.0 and D > 0.0 and mu_f > 0.0:
-        # friction on the damaged fraction D: a tangential spring K about the accumulated
-        # slip, capped at μ|tn| (Alfano & Sacco 2006)
-        g1 = d1 - slip[i, k, 0]
-        g2 = d2 - slip[i, k, 1]
-        cap = mu_f * (-tn)
-        mag = K * math.sqrt(g1 * g1 + g2 * g2)
-        if mag > cap:
-            sc = cap / mag
-            d_fric = D * w * cap * (mag - cap) / K
-            g1 *= sc
-            g2 *= sc
-            slip[i, k, 0] = d1 - g1
-            slip[i, k, 1] = d2 - g2
-        tx += D * K * (g1 * t1x + g2 * t2x)
-        ty += D * K * (g1 * t1y + g2 * t2y)
-        tz += D * K * (g1 * t1z + g2 * t2z)
-        e_el = w * 0.5 * (K * dn * dn + soft * (d1 * d1 + d2 * d2) + D * K * (g1 * g1 + g2 * g2))
-    else:
-        if D > 0.0:  # open (or frictionless): the friction spring is unstretched
-            slip[i, k, 0] = d1
-            slip[i, k, 1] = d2
-        if dn < 0.0:
-            e_el = w * 0.5 * (K * dn * dn + soft * (d1 * d1 + d2 * d2))
-        else:
-            e_el = w * 0.5 * soft * sq
-    return True, tx, ty, tz, e_el, d_frac, d_fric, n_failed
+    carries, tx, ty, tz, e, dfr, dfc, nf, D, s0, s1 = pair_law_values(
+        x[nb, 0] - x[na, 0], x[nb, 1] - x[na, 1], x[nb, 2] - x[na, 2], nx, ny, nz, t1x, t1y,
+        t1z, t2x, t2y, t2z, K, w, area_i, inv_sn, inv_t1, inv_t2, gc, mu_f, dmg[i, k],
+        slip[i, k, 0], slip[i, k, 1])
+    dmg[i, k] = D
+    slip[i, k, 0] = s0
+    slip[i, k, 1] = s1
+    return carries, tx, ty, tz, e, dfr, dfc, int(nf)
 
 
 @njit(cache=True, fastmath=True, inline="always")

@@ -2,8 +2,8 @@ r"""The 6-node cohesive interfaces (bilinear, intrinsic): the law, and the seria
 
 ``linear_pair_forces`` is the serial step's stream over intact pairs in their linear
 range; ``interface_forces`` is the reference entry of the full law on an interface list,
-whose loop is :func:`hpcfdem.fdem.kernels_gather.interface_forces_slots` (one loop for the
-serial and the domain-decomposed step) and whose pair law is
+whose kernel is :func:`hpcfdem.fdem.kernels_gather.interface_forces_blocks` (one kernel
+for the serial and the domain-decomposed step) and whose pair law is
 :mod:`hpcfdem.fdem.cohesive_pair`. The equations:
 
 Geometry (current configuration, one interface, nodes a_k on tet A, b_k on tet B)::
@@ -46,7 +46,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .kernels_gather import interface_forces_slots
+from .kernels_gather import interface_forces_blocks
 
 
 @njit(cache=True, fastmath=True)
@@ -54,7 +54,7 @@ def interface_forces(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2, 
                      mu_f, dmg, slip, f):
     """Cohesive forces of the interfaces ``ids``, added into f; damage updated in place.
 
-    The full law of :func:`hpcfdem.fdem.kernels_gather.interface_forces_slots` with every
+    The full law of :func:`hpcfdem.fdem.kernels_gather.interface_forces_blocks` with every
     node direct (one loop for the serial and the domain-decomposed step). This entry
     allocates its flags per call: the reference API for tests and small drivers; the
     solver calls the slot kernel with preallocated flags.
@@ -79,9 +79,9 @@ def interface_forces(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2, 
      this call [J], number of node pairs that reached D = 1 in this call)
     """
     alldir = np.ones(iface.shape[0], np.bool_)
-    return interface_forces_slots(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2,
-                                  gc, mu_f, dmg, slip, alldir, np.zeros((1, 3, 4)),
-                                  np.zeros((1, 6), np.bool_), f)
+    return interface_forces_blocks(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2,
+                                   gc, mu_f, dmg, slip, alldir, np.zeros((1, 3, 4)),
+                                   np.zeros((1, 6), np.bool_), f)
 
 
 @njit(cache=True, fastmath=True)

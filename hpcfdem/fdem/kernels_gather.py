@@ -42,13 +42,27 @@ pack_rows / unpack_rows, pack_slots / unpack_slots     message buffers of ghosts
 zero_rows(f, rows), add_mapped(f, src, dst, src_rows)  row helpers of the contact exchange
 linear_pair_forces_slots, pair_list_forces_slots, set_category,
 gather_interface_forces_by_category          the split interface phase on slots (issue 10)
+interface_forces_blocks(...)                 the step's full law: ``interface_forces_slots``
+                                             in blocks of LAW_BLOCK interfaces (gather into
+                                             a dense buffer, the branch-free law vectorised,
+                                             scatter in slot order); the scalar kernel stays
+                                             as its reference
 """
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 from numba import njit
 
-from .cohesive_pair import add_pair_force, intact_stays_elastic, pair_law, shear_frame
+from .cohesive_pair import (
+    add_pair_force,
+    intact_stays_elastic,
+    pair_law,
+    pair_law_values,
+    shear_frame,
+)
 
 
 @njit(cache=True, inline="always")
@@ -82,6 +96,14 @@ def _deliver(f, F, direct, alldir, i, k, na, nb, wx, wy, wz):
             F[i, k, 0] = wx
             F[i, k, 1] = wy
             F[i, k, 2] = wz
+
+
+@njit(cache=True, inline="always")
+def _law_constants(sig_n, tau_1, tau_2):
+    """(1/σn, 1/τ1, 1/τ2 [1/Pa], min(σn, τ1, τ2)², min(τ1, τ2)² [Pa²]) for the law and
+    its fast-path test."""
+    smin = min(sig_n, min(tau_1, tau_2))
+    return 1.0 / sig_n, 1.0 / tau_1, 1.0 / tau_2, smin * smin, min(tau_1, tau_2) ** 2
 
 
 @njit(cache=True, fastmath=True)
@@ -119,12 +141,7 @@ def interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1,
     d_frac = 0.0
     d_fric = 0.0
     n_new_failed = 0
-    inv_sn = 1.0 / sig_n
-    inv_t1 = 1.0 / tau_1
-    inv_t2 = 1.0 / tau_2
-    smin = min(sig_n, min(tau_1, tau_2))
-    smin2 = smin * smin
-    tau_min2 = min(tau_1, tau_2) ** 2
+    inv_sn, inv_t1, inv_t2, smin2, tau_min2 = _law_constants(sig_n, tau_1, tau_2)
     for q in range(slots.shape[0]):
         i = slots[q]
         a0, a1, a2 = iface[i, 0], iface[i, 1], iface[i, 2]
@@ -402,3 +419,203 @@ def gather_interface_forces_by_category(F, ptr, slot, k, sign, f, nodes):
         f[n, 0] = fx
         f[n, 1] = fy
         f[n, 2] = fz
+
+
+# ---- the full law in blocks: gather, a branch-free law LLVM vectorises, scatter ---------
+# Rows of the per-block input buffer (one column per interface of the block).
+_IN_E, _IN_G, _IN_D, _IN_K, _IN_W, _IN_AREA, _IN_DMG, _IN_SLIP = 0, 3, 6, 15, 16, 17, 18, 21
+_N_IN = 27
+# Rows of the per-block output buffer.
+_OUT_F, _OUT_CAR, _OUT_DMG, _OUT_SLIP, _OUT_E, _OUT_FR, _OUT_FC, _OUT_NF = (
+    0, 9, 12, 15, 21, 24, 27, 30)
+_N_OUT = 33
+LAW_BLOCK = 512  # interfaces per block: the buffer (240 kB) stays in L2
+# row offsets as unsigned constants: an unsigned index needs no negative-index
+# wraparound, and the constant distances between rows let LLVM vectorise the law loop
+# without run-time alias checks ("cannot identify array bounds" with signed offsets)
+# rows LAW_BLOCK + 8 doubles apart: with a 4096-byte row stride every row of a column
+# falls in the same L1 set and the 60 rows evict each other (measured: the gather of the
+# 15 geometry rows 2.8 ms with the 4096-byte stride)
+_STRIDE = LAW_BLOCK + 8
+_ROW = np.arange(_N_IN + _N_OUT, dtype=np.uint64) * np.uint64(_STRIDE)
+
+
+@njit(cache=True)
+def _gather_block(x, iface, slots, q0, nq, area, stiff, dmg, slip, buf):
+    """Copy what the law reads of slots[q0 : q0 + nq] into the columns of buf (_N_IN, B):
+    the mid-plane edge vectors e, g (the same sums as ``mid_plane_normal``), the three
+    openings Δ_k = x[b_k] − x[a_k], K, A₀/3, A₀, damage and slip."""
+    B = _STRIDE
+    for c in range(nq):
+        i = slots[q0 + c]
+        a0, a1, a2 = iface[i, 0], iface[i, 1], iface[i, 2]
+        b0, b1, b2 = iface[i, 3], iface[i, 4], iface[i, 5]
+        for d in range(3):
+            xa0 = x[a0, d]
+            xa1 = x[a1, d]
+            xa2 = x[a2, d]
+            xb0 = x[b0, d]
+            xb1 = x[b1, d]
+            xb2 = x[b2, d]
+            buf[(_IN_E + d) * B + c] = 0.5 * (xa1 + xb1 - xa0 - xb0)
+            buf[(_IN_G + d) * B + c] = 0.5 * (xa2 + xb2 - xa0 - xb0)
+            buf[(_IN_D + d) * B + c] = xb0 - xa0
+            buf[(_IN_D + 3 + d) * B + c] = xb1 - xa1
+            buf[(_IN_D + 6 + d) * B + c] = xb2 - xa2
+        for k in range(3):
+            buf[(_IN_DMG + k) * B + c] = dmg[i, k]
+            buf[(_IN_SLIP + 2 * k) * B + c] = slip[i, k, 0]
+            buf[(_IN_SLIP + 2 * k + 1) * B + c] = slip[i, k, 1]
+        ai = area[i]
+        buf[_IN_K * B + c] = stiff[i]
+        buf[_IN_W * B + c] = ai * (1.0 / 3.0)
+        buf[_IN_AREA * B + c] = ai
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _fast_terms(buf, c, k, nx, ny, nz, K, K2, smin2, sig_n, tau_min2):
+    """Pair k's part of the fast-path test (cohesive_pair.intact_stays_elastic):
+    (intact, beyond K|Δ| ≤ σ_min, within the normal-based bound)."""
+    dx = buf[_ROW[_IN_D + 3 * k] + c]
+    dy = buf[_ROW[_IN_D + 3 * k + 1] + c]
+    dz = buf[_ROW[_IN_D + 3 * k + 2] + c]
+    s2 = dx * dx + dy * dy + dz * dz
+    dn = dx * nx + dy * ny + dz * nz
+    intact_k = (buf[_ROW[_IN_DMG + k] + c] == 0.0)
+    far_k = (K2 * s2 > smin2)
+    ok_k = (K * dn <= sig_n) & (K2 * (s2 - dn * dn) <= tau_min2)
+    return intact_k, far_k, ok_k
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _pair_block(buf, c, k, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area_i, wk, fast,
+                inv_sn, inv_t1, inv_t2, gc, mu_f):
+    """Pair k of block column c: the law (:func:`pair_law_values`), or K Δ on the fast
+    path, written into the output rows. Inlined three times per interface: LLVM
+    vectorises innermost loops only, and a loop over k of this size is not unrolled."""
+    dx = buf[_ROW[_IN_D + 3 * k] + c]
+    dy = buf[_ROW[_IN_D + 3 * k + 1] + c]
+    dz = buf[_ROW[_IN_D + 3 * k + 2] + c]
+    D = buf[_ROW[_IN_DMG + k] + c]
+    s0 = buf[_ROW[_IN_SLIP + 2 * k] + c]
+    s1 = buf[_ROW[_IN_SLIP + 2 * k + 1] + c]
+    carries, tx, ty, tz, e, dfr, dfc, nf, Dn, n0, n1 = pair_law_values(
+        dx, dy, dz, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area_i, inv_sn, inv_t1,
+        inv_t2, gc, mu_f, D, s0, s1)
+    # the fast path: K Δ, energy ½ w K |Δ|², history untouched
+    s2 = dx * dx + dy * dy + dz * dz
+    buf[_ROW[_N_IN + _OUT_F + 3 * k] + c] = wk * dx if fast else w * tx
+    buf[_ROW[_N_IN + _OUT_F + 3 * k + 1] + c] = wk * dy if fast else w * ty
+    buf[_ROW[_N_IN + _OUT_F + 3 * k + 2] + c] = wk * dz if fast else w * tz
+    buf[_ROW[_N_IN + _OUT_CAR + k] + c] = 1.0 if fast | carries else 0.0
+    buf[_ROW[_N_IN + _OUT_DMG + k] + c] = D if fast else Dn
+    buf[_ROW[_N_IN + _OUT_SLIP + 2 * k] + c] = s0 if fast else n0
+    buf[_ROW[_N_IN + _OUT_SLIP + 2 * k + 1] + c] = s1 if fast else n1
+    buf[_ROW[_N_IN + _OUT_E + k] + c] = 0.5 * wk * s2 if fast else e
+    buf[_ROW[_N_IN + _OUT_FR + k] + c] = 0.0 if fast else dfr
+    buf[_ROW[_N_IN + _OUT_FC + k] + c] = 0.0 if fast else dfc
+    buf[_ROW[_N_IN + _OUT_NF + k] + c] = 0.0 if fast else nf
+
+
+@njit(cache=True, error_model="numpy")
+def _law_block(nq, buf, inv_sn, inv_t1, inv_t2, gc, mu_f, sig_n, smin2, tau_min2):
+    """The pair law (:func:`hpcfdem.fdem.cohesive_pair.pair_law_values`) and the fast path
+    of intact interfaces that cannot initiate, on the columns 0..nq−1 (nq unsigned) of a
+    gathered block. Branch-free, so LLVM vectorises the loop over interfaces; IEEE
+    arithmetic (no fastmath): a column gives the same doubles in a vector lane as in the
+    scalar tail, which keeps 1 rank and 2 ranks bit-identical. Writes per pair: the force
+    on side A [N] (w·t, or w·K·Δ on the fast path), carries (1/0), the new damage and
+    slip, elastic energy, fracture and friction dissipation [J], failed (1/0).
+    """
+    for c in range(nq):
+        # mid-plane normal and shear frame (cohesive_pair.shear_frame, both branches)
+        ex, ey, ez = buf[_ROW[_IN_E] + c], buf[_ROW[_IN_E + 1] + c], buf[_ROW[_IN_E + 2] + c]
+        gx, gy, gz = buf[_ROW[_IN_G] + c], buf[_ROW[_IN_G + 1] + c], buf[_ROW[_IN_G + 2] + c]
+        nx = ey * gz - ez * gy
+        ny = ez * gx - ex * gz
+        nz = ex * gy - ey * gx
+        inv = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
+        nx, ny, nz = nx * inv, ny * inv, nz * inv
+        use_x = abs(nx) < 0.99
+        ix = 1.0 / math.sqrt(1.0 - nx * nx)
+        iz = 1.0 / math.sqrt(1.0 - nz * nz)
+        t1x = (1.0 - nx * nx) * ix if use_x else -nz * nx * iz
+        t1y = -nx * ny * ix if use_x else -nz * ny * iz
+        t1z = -nx * nz * ix if use_x else (1.0 - nz * nz) * iz
+        t2x = ny * t1z - nz * t1y
+        t2y = nz * t1x - nx * t1z
+        t2z = nx * t1y - ny * t1x
+        K = buf[_ROW[_IN_K] + c]
+        w = buf[_ROW[_IN_W] + c]
+        area_i = buf[_ROW[_IN_AREA] + c]
+        wk = w * K
+        K2 = K * K
+        i0, f0, o0 = _fast_terms(buf, c, 0, nx, ny, nz, K, K2, smin2, sig_n, tau_min2)
+        i1, f1, o1 = _fast_terms(buf, c, 1, nx, ny, nz, K, K2, smin2, sig_n, tau_min2)
+        i2, f2, o2 = _fast_terms(buf, c, 2, nx, ny, nz, K, K2, smin2, sig_n, tau_min2)
+        fast = i0 & i1 & i2 & ((o0 & o1 & o2) | (not (f0 | f1 | f2)))
+        _pair_block(buf, c, 0, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area_i, wk, fast,
+                    inv_sn, inv_t1, inv_t2, gc, mu_f)
+        _pair_block(buf, c, 1, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area_i, wk, fast,
+                    inv_sn, inv_t1, inv_t2, gc, mu_f)
+        _pair_block(buf, c, 2, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area_i, wk, fast,
+                    inv_sn, inv_t1, inv_t2, gc, mu_f)
+
+
+@njit(cache=True)
+def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, alldir, F, direct, f):
+    """Deliver the forces of a computed block in slot order (the serial scatter order),
+    store damage and slip; returns the block's (elastic energy, fracture, friction
+    dissipation [J], failed pairs) summed in that order."""
+    B = _STRIDE
+    o = _N_IN * B
+    e = 0.0
+    fr = 0.0
+    fc = 0.0
+    nf = 0.0
+    for c in range(nq):
+        i = slots[q0 + c]
+        for k in range(3):
+            na = iface[i, k]
+            nb = iface[i, 3 + k]
+            fx = buf[o + (_OUT_F + 3 * k) * B + c]
+            fy = buf[o + (_OUT_F + 3 * k + 1) * B + c]
+            fz = buf[o + (_OUT_F + 3 * k + 2) * B + c]
+            if buf[o + (_OUT_CAR + k) * B + c] != 0.0:
+                _deliver(f, F, direct, alldir, i, k, na, nb, fx, fy, fz)
+            else:
+                _deliver_nothing(F, direct, alldir, i, k)
+            dmg[i, k] = buf[o + (_OUT_DMG + k) * B + c]
+            slip[i, k, 0] = buf[o + (_OUT_SLIP + 2 * k) * B + c]
+            slip[i, k, 1] = buf[o + (_OUT_SLIP + 2 * k + 1) * B + c]
+            e += buf[o + (_OUT_E + k) * B + c]
+            fr += buf[o + (_OUT_FR + k) * B + c]
+            fc += buf[o + (_OUT_FC + k) * B + c]
+            nf += buf[o + (_OUT_NF + k) * B + c]
+    return e, fr, fc, nf
+
+
+@njit(cache=True)
+def interface_forces_blocks(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1, tau_2, gc,
+                            mu_f, dmg, slip, alldir, F, direct, f):
+    """:func:`interface_forces_slots` in blocks of LAW_BLOCK interfaces: gather each
+    block's inputs into a dense buffer, run the branch-free law over it (vectorised),
+    deliver in slot order. The same arguments and returns; the same forces, damage and
+    slip to round-off (the law without fastmath here; bits of the last place)."""
+    buf = np.empty((_N_IN + _N_OUT) * _STRIDE)
+    e_el = 0.0
+    d_frac = 0.0
+    d_fric = 0.0
+    n_failed = 0.0
+    inv_sn, inv_t1, inv_t2, smin2, tau_min2 = _law_constants(sig_n, tau_1, tau_2)
+    m = slots.shape[0]
+    for q0 in range(0, m, LAW_BLOCK):
+        nq = min(LAW_BLOCK, m - q0)
+        _gather_block(x, iface, slots, q0, nq, area, stiff, dmg, slip, buf)
+        _law_block(np.uint64(nq), buf, inv_sn, inv_t1, inv_t2, gc, mu_f, sig_n, smin2, tau_min2)
+        e, fr, fc, nf = _scatter_block(iface, slots, q0, nq, buf, dmg, slip, alldir, F, direct, f)
+        e_el += e
+        d_frac += fr
+        d_fric += fc
+        n_failed += nf
+    return e_el, d_frac, d_fric, int(n_failed)

@@ -48,7 +48,7 @@ from .energy import EnergyLedger, alarm_floor, initial_energy
 from .fragments import fragment_labels, fragment_volumes
 from .kernels import min_det_f, tet_cauchy_stress, tet_forces, von_mises
 from .kernels_cohesive import interface_forces, linear_pair_forces
-from .kernels_gather import interface_forces_slots, pair_list_forces_slots
+from .kernels_gather import interface_forces_blocks, pair_list_forces_slots
 from .kernels_split import leapfrog_split, tet_forces_split
 from .scene import Scene
 from .state import State, build_state, state_bytes
@@ -260,7 +260,7 @@ class Stepper:
         law = (c.sigma_n, c.tau_1, c.tau_2, c.gc, c.friction, s.dmg, s.slip, self._alldir,
                self._no_F, self._no_direct, s.f)
         if pt.active.size:
-            e2, dfr, dfc, newf = interface_forces_slots(s.x, s.iface, pt.active, s.area,
+            e2, dfr, dfc, newf = interface_forces_blocks(s.x, s.iface, pt.active, s.area,
                                                         s.stiff, s.frame_cs, *law)
             e += e2
         if nv:

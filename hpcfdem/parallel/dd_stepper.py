@@ -86,7 +86,7 @@ from ..fdem.kernels import min_det_f
 from ..fdem.kernels_gather import (
     add_mapped,
     gather_interface_forces_by_category,
-    interface_forces_slots,
+    interface_forces_blocks,
     linear_pair_forces_slots,
     pack_rows,
     pack_slots,
@@ -303,7 +303,7 @@ class ParallelStepper(Stepper):
                direct, s.f)
         act = pt.active_in(slots)
         if act.size:
-            e2, dfr, dfc, newf = interface_forces_slots(s.x, s.iface, act, s.area, s.stiff,
+            e2, dfr, dfc, newf = interface_forces_blocks(s.x, s.iface, act, s.area, s.stiff,
                                                         s.frame_cs, *law)
             set_category(F, act, 1.0)
             e += e2

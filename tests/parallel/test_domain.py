@@ -10,7 +10,7 @@ import pytest
 
 from hpcfdem.fdem.kernels import tet_forces
 from hpcfdem.fdem.kernels_cohesive import interface_forces
-from hpcfdem.fdem.kernels_gather import gather_interface_forces, interface_forces_slots
+from hpcfdem.fdem.kernels_gather import gather_interface_forces, interface_forces_blocks
 from hpcfdem.fdem.scene import Scene
 from hpcfdem.fdem.solver import prepare_mesh
 from hpcfdem.fdem.state import build_state
@@ -97,10 +97,10 @@ def test_one_force_evaluation_rank_by_rank_is_bitwise_serial(grain, nranks):
             gathered.append(g)
             alldir = direct.all(axis=1)  # slots whose 6 nodes all scatter: the plain path
             dmg, slip = s.dmg.copy(), s.slip.copy()
-            interface_forces_slots(s.x, s.iface, d.plan.interior_slots, s.area, s.stiff,
-                                   s.frame_cs, *args, dmg, slip, alldir, Fd, direct, s.f)
-            interface_forces_slots(s.x, s.iface, d.plan.halo_slots, s.area, s.stiff,
-                                   s.frame_cs, *args, dmg, slip, alldir, Fd, direct, s.f)
+            interface_forces_blocks(s.x, s.iface, d.plan.interior_slots, s.area, s.stiff,
+                                    s.frame_cs, *args, dmg, slip, alldir, Fd, direct, s.f)
+            interface_forces_blocks(s.x, s.iface, d.plan.halo_slots, s.area, s.stiff,
+                                    s.frame_cs, *args, dmg, slip, alldir, Fd, direct, s.f)
             cs = d.plan.compute_slots
             dmg_g[s.ids[cs]] = dmg[cs]
             slip_g[s.ids[cs]] = slip[cs]
