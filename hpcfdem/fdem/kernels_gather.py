@@ -422,6 +422,12 @@ def gather_interface_forces_by_category(F, ptr, slot, k, sign, f, nodes):
 
 
 # ---- the full law in blocks: gather, a branch-free law LLVM vectorises, scatter ---------
+# Loaded sphere_5120 (D = 16 µm, 58 k active interfaces, docs/performance.md): the scalar
+# kernel 12.1 ms, the blocks 7.9 ms; of which the gather 1–2 ms, the law 3.4 ms, the
+# scatter 1–2 ms. What made the law loop vectorise: error_model="numpy" (the default
+# zero-division checks are branches: 2× slower than scalar without it), unsigned row
+# offsets (below), and the pair law pasted three times instead of a loop over k (LLVM
+# vectorises innermost loops only).
 # Rows of the per-block input buffer (one column per interface of the block).
 _IN_E, _IN_G, _IN_D, _IN_K, _IN_W, _IN_AREA, _IN_DMG, _IN_SLIP = 0, 3, 6, 15, 16, 17, 18, 21
 _N_IN = 27
