@@ -319,6 +319,12 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, slots, alldir, F, direct, f, vi
     """
     e = 0.0
     nv = 0
+    # component-major views of the Fortran-ordered (n, 3) arrays: numba types them as
+    # C-contiguous (3, n), whose indexing is cheaper than the (n, 3) 'F' one: 2.0–2.3 ms
+    # before, 1.8 ms after on the 82 157 slots of sphere_5120 on 1 rank (the serial
+    # kernel without slots: 1.3 ms, interleaved in the same process)
+    xt = x.T
+    ft = f.T
     for q in range(slots.shape[0]):
         i = slots[q]
         lq = lim[i]
@@ -334,14 +340,19 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, slots, alldir, F, direct, f, vi
         for k in range(3):
             a = ia[i, k]
             b = ib[i, k]
-            dx = x[b, 0] - x[a, 0]
-            dy = x[b, 1] - x[a, 1]
-            dz = x[b, 2] - x[a, 2]
+            dx = xt[0, b] - xt[0, a]
+            dy = xt[1, b] - xt[1, a]
+            dz = xt[2, b] - xt[2, a]
             s2 = dx * dx + dy * dy + dz * dz
             if s2 <= lq:
                 e += 0.5 * w * s2
                 if plain:
-                    add_pair_force(f, a, b, w * dx, w * dy, w * dz)
+                    ft[0, a] += w * dx
+                    ft[1, a] += w * dy
+                    ft[2, a] += w * dz
+                    ft[0, b] -= w * dx
+                    ft[1, b] -= w * dy
+                    ft[2, b] -= w * dz
                 else:
                     _deliver_cat(f, F, direct, alldir, i, k, a, b, w * dx, w * dy, w * dz,
                                  0.0)
