@@ -15,6 +15,7 @@ pair_law_values(dx, dy, dz, frame..., K, w, area_i, inv_*, gc, mu_f, D, s0, s1)
 pair_law(x, na, nb, frame..., K, w, area_i, inv_sn, inv_t1, inv_t2, gc, mu_f, dmg, slip,
          i, k) -> (carries, tx, ty, tz, e_el, d_frac, d_fric, n_failed)   the same on arrays
 add_pair_force(f, na, nb, fx, fy, fz)   f[na] += (fx, fy, fz), f[nb] −= the same
+add_pair_force_cm(f, na, nb, fx, fy, fz)   the same on a component-major (3, n) array
 mid_plane_normal(x, a0, a1, a2, b0, b1, b2) -> (nx, ny, nz)
 intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, smin2, sig_n, tau_min2) -> bool
 """
@@ -187,6 +188,17 @@ def add_pair_force(f, na, nb, fx, fy, fz):
     f[nb, 0] -= fx
     f[nb, 1] -= fy
     f[nb, 2] -= fz
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def add_pair_force_cm(f, na, nb, fx, fy, fz):
+    """:func:`add_pair_force` on a component-major (3, n) array (``state.f.T``) [N]."""
+    f[0, na] += fx
+    f[1, na] += fy
+    f[2, na] += fz
+    f[0, nb] -= fx
+    f[1, nb] -= fy
+    f[2, nb] -= fz
 
 
 @njit(cache=True, fastmath=True, inline="always")

@@ -46,6 +46,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .cohesive_pair import add_pair_force_cm
 from .kernels_gather import interface_forces_blocks
 
 
@@ -125,12 +126,7 @@ def linear_pair_forces(x, ia, ib, wk, lim, f, viol):
             s2 = dx * dx + dy * dy + dz * dz
             if s2 <= lq:
                 e += 0.5 * w * s2
-                f[0, a] += w * dx
-                f[1, a] += w * dy
-                f[2, a] += w * dz
-                f[0, b] -= w * dx
-                f[1, b] -= w * dy
-                f[2, b] -= w * dz
+                add_pair_force_cm(f, a, b, w * dx, w * dy, w * dz)
             else:
                 bits |= 1 << k
         if bits:

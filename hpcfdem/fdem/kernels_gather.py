@@ -58,6 +58,7 @@ from numba import njit
 
 from .cohesive_pair import (
     add_pair_force,
+    add_pair_force_cm,
     intact_stays_elastic,
     pair_law,
     pair_law_values,
@@ -347,12 +348,7 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, slots, alldir, F, direct, f, vi
             if s2 <= lq:
                 e += 0.5 * w * s2
                 if plain:
-                    ft[0, a] += w * dx
-                    ft[1, a] += w * dy
-                    ft[2, a] += w * dz
-                    ft[0, b] -= w * dx
-                    ft[1, b] -= w * dy
-                    ft[2, b] -= w * dz
+                    add_pair_force_cm(ft, a, b, w * dx, w * dy, w * dz)
                 else:
                     _deliver_cat(f, F, direct, alldir, i, k, a, b, w * dx, w * dy, w * dz,
                                  0.0)
