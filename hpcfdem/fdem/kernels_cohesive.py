@@ -133,3 +133,91 @@ def linear_pair_forces(x, ia, ib, wk, lim, f, viol):
             viol[i] = bits
             nv += 1
     return e, nv
+
+
+@njit(cache=True)
+def take_flagged(viol):
+    """The interfaces the linear kernels flagged, and their flagged pairs; clears the flags.
+
+    The early crush hands pairs over in every step (~8 interfaces per step on sphere_5120
+    at 2.4 µm): the numpy version (``flatnonzero``, a concatenation per pair index, a
+    sort) took 190 µs per step, a byte-wise numba scan 66 µs, this scan over 8-byte words
+    about 10 µs.
+
+    Parameters
+    ----------
+    viol : (i,) uint8 bit masks, bit k set for pair k of interface i (cleared here); i a
+        multiple of 8 (``PairTable`` pads it)
+
+    Returns
+    -------
+    (q : (m,) int64 ascending flagged interface ids,
+     pairs : (p,) int64 ascending flagged pairs 3 i + k)
+    """
+    words = viol.view(np.uint64)
+    nq = 0
+    npairs = 0
+    for w in range(words.shape[0]):
+        bytes8 = words[w]
+        while bytes8:  # the word's bytes, low to high (the order does not matter here)
+            b = bytes8 & 7
+            nq += b != 0
+            npairs += (b & 1) + ((b >> 1) & 1) + ((b >> 2) & 1)
+            bytes8 >>= 8
+    q = np.empty(nq, np.int64)
+    pairs = np.empty(npairs, np.int64)
+    nq = 0
+    npairs = 0
+    for w in range(words.shape[0]):
+        if words[w]:
+            for i in range(8 * w, 8 * w + 8):
+                b = viol[i]
+                if b:
+                    q[nq] = i
+                    nq += 1
+                    for k in range(3):
+                        if (b >> k) & 1:
+                            pairs[npairs] = 3 * i + k
+                            npairs += 1
+            words[w] = 0
+    return q, pairs
+
+
+@njit(cache=True)
+def merge_active(active, ids, lim):
+    """The active list with the interfaces ``ids`` added; their lim set to −1.
+
+    Parameters
+    ----------
+    active : (a,) int64 ascending active interface ids
+    ids : (m,) int64 ascending, unique ids to activate (already active ones are skipped)
+    lim : (i,) linear-range limits [m²], −1 marks an active interface (updated)
+
+    Returns
+    -------
+    (a + new,) int64 ascending: a sorted merge, O(a + m) (rescanning lim with
+    ``flatnonzero`` took 39 µs per call on sphere_5120, numpy's unique + insert 25 µs)
+    """
+    nnew = 0
+    for j in range(ids.shape[0]):
+        if lim[ids[j]] >= 0.0:
+            nnew += 1
+    out = np.empty(active.shape[0] + nnew, np.int64)
+    i = 0
+    n = 0
+    for j in range(ids.shape[0]):
+        d = ids[j]
+        if lim[d] < 0.0:
+            continue
+        lim[d] = -1.0
+        while i < active.shape[0] and active[i] < d:
+            out[n] = active[i]
+            n += 1
+            i += 1
+        out[n] = d
+        n += 1
+    while i < active.shape[0]:
+        out[n] = active[i]
+        n += 1
+        i += 1
+    return out

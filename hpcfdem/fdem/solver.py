@@ -47,7 +47,12 @@ from .damping import apply_relative_damping
 from .energy import EnergyLedger, alarm_floor, initial_energy
 from .fragments import fragment_labels, fragment_volumes
 from .kernels import min_det_f, tet_cauchy_stress, tet_forces, von_mises
-from .kernels_cohesive import interface_forces, linear_pair_forces
+from .kernels_cohesive import (
+    interface_forces,
+    linear_pair_forces,
+    merge_active,
+    take_flagged,
+)
 from .kernels_gather import interface_forces_blocks, pair_list_forces_slots
 from .kernels_split import leapfrog_split, tet_forces_split
 from .scene import Scene
@@ -82,7 +87,8 @@ class PairTable:
     ia, ib : (i, 3) int32 node ids of side A and side B; wk : (i,) A₀/3 · K [N/m];
     lim : (i,) (σ_min/K)² [m²], −1 once the interface is *active* (computed by the full
     law every step from then on: it has damage, or one of its pairs once left the linear
-    range); viol : (i,) uint8 bit masks of the pairs the linear kernel handed over;
+    range); viol : (i rounded up to 8,) uint8 bit masks of the pairs the linear kernel
+    handed over;
     active : (a,) sorted active interface ids.
 
     Built from the damage at the first split interface phase; from then on only the
@@ -96,16 +102,15 @@ class PairTable:
         self.ib = np.ascontiguousarray(state.iface[:, 3:], np.int32)
         self.wk = state.area / 3.0 * state.stiff
         self.lim = (smin / state.stiff) ** 2
-        self.viol = np.zeros(state.n_interfaces, np.uint8)
+        self.viol = np.zeros(-(-state.n_interfaces // 8) * 8, np.uint8)  # 8-byte words
         self.active = np.zeros(0, np.int64)
         self._active_in: dict = {}
         self.activate(np.flatnonzero(np.any(state.dmg > 0.0, axis=1)))
 
     def activate(self, ids: np.ndarray) -> None:
-        """Move interfaces ``ids`` to the full law for good."""
+        """Move interfaces ``ids`` (ascending, unique) to the full law for good."""
         if ids.size:
-            self.lim[ids] = -1.0
-            self.active = np.flatnonzero(self.lim < 0.0)  # O(i), sorted: no set union
+            self.active = merge_active(self.active, np.asarray(ids, np.int64), self.lim)
             self._active_in.clear()
 
     def active_in(self, ids: np.ndarray) -> np.ndarray:
@@ -120,11 +125,7 @@ class PairTable:
     def handed_over(self) -> tuple[np.ndarray, np.ndarray]:
         """(interfaces flagged by the linear kernel, their flagged pairs 3 i + k, sorted);
         clears the flags."""
-        q = np.flatnonzero(self.viol)
-        bits = self.viol[q]
-        pairs = np.sort(np.concatenate([3 * q[(bits >> k) & 1 == 1] + k for k in range(3)]))
-        self.viol[q] = 0
-        return q, pairs.astype(np.int64)
+        return take_flagged(self.viol)
 
     def nbytes(self) -> int:
         """Bytes held by the table's arrays."""
