@@ -16,8 +16,10 @@ pair_law(x, na, nb, frame..., K, w, area_i, inv_sn, inv_t1, inv_t2, gc, mu_f, dm
          i, k) -> (carries, tx, ty, tz, e_el, d_frac, d_fric, n_failed)   the same on arrays
 add_pair_force(f, na, nb, fx, fy, fz)   f[na] += (fx, fy, fz), f[nb] −= the same
 add_pair_force_cm(f, na, nb, fx, fy, fz)   the same on a component-major (3, n) array
+pair_opening_cm(x, ia, ib, i, k) -> (a, b, dx, dy, dz)   Δ of pair k of interface i
 mid_plane_normal(x, a0, a1, a2, b0, b1, b2) -> (nx, ny, nz)
 intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, smin2, sig_n, tau_min2) -> bool
+pressed_intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, sig_n, tau_min2) -> bool
 """
 
 from __future__ import annotations
@@ -202,6 +204,14 @@ def add_pair_force_cm(f, na, nb, fx, fy, fz):
 
 
 @njit(cache=True, fastmath=True, inline="always")
+def pair_opening_cm(x, ia, ib, i, k):
+    """(a, b, Δ = x_b − x_a [m]) of pair k of interface i; x a (3, n) array, ia, ib (i, 3)."""
+    a = ia[i, k]
+    b = ib[i, k]
+    return a, b, x[0, b] - x[0, a], x[1, b] - x[1, a], x[2, b] - x[2, a]
+
+
+@njit(cache=True, fastmath=True, inline="always")
 def intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, smin2, sig_n, tau_min2):
     """True when no pair of an *intact* interface (D = 0 at its 3 pairs) can initiate, so
     that its traction is K Δ at every pair (the law with D = 0, compression included).
@@ -227,6 +237,15 @@ def intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, smin2, sig_n, tau_min2):
             far = True
     if not far:
         return True
+    return pressed_intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, sig_n, tau_min2)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def pressed_intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, sig_n, tau_min2):
+    """The normal-based half of :func:`intact_stays_elastic`: with the current mid-plane
+    normal n, K δn ≤ σn and K²(|Δ|² − δn²) ≤ τ_min² at every pair (an intact interface
+    pressed or sheared below τ_min cannot initiate). Same arguments [m, Pa/m, Pa, Pa²]."""
+    K2 = K * K
     nx, ny, nz = mid_plane_normal(x, a0, a1, a2, b0, b1, b2)
     for k in range(3):
         a = a0 if k == 0 else (a1 if k == 1 else a2)

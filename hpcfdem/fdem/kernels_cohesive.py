@@ -38,7 +38,9 @@ Fast path: an intact interface (D = 0 at its 3 points) that cannot initiate carr
 every point (no shear frame, no law): K|Δ_k| ≤ min(σn, τ1, τ2) at every point, or, with
 the current normal, K δn ≤ σn and K|δ_T| ≤ min(τ1, τ2) at every point
 (:func:`hpcfdem.fdem.cohesive_pair.intact_stays_elastic`: keeps pressed intact faces, most
-of a loaded grain, off the full law). Same result to round-off.
+of a loaded grain, off the full law). Same result to round-off. ``linear_pair_forces``
+applies both tests before it hands an intact interface to the full law, so pressed intact
+faces stay in its stream.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .cohesive_pair import add_pair_force_cm
+from .cohesive_pair import add_pair_force_cm, pair_opening_cm, pressed_intact_stays_elastic
 from .kernels_gather import interface_forces_blocks
 
 
@@ -86,14 +88,17 @@ def interface_forces(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2, 
 
 
 @njit(cache=True, fastmath=True)
-def linear_pair_forces(x, ia, ib, wk, lim, f, viol):
-    """Forces of the node pairs of intact interfaces in their linear range, pair by pair.
+def linear_pair_forces(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, f, viol):
+    """Forces of the intact interfaces that cannot initiate, pair by pair: K Δ.
 
     A pair of an intact interface (D = 0) with K|Δ| ≤ min(σn, τ1, τ2) cannot initiate
     damage (r ≤ K|Δ|/σ_min ≤ 1) and its traction is K Δ in every direction, compression
     included: no frame, no square root, and each pair decides on its own (the per-interface
-    fast path of :func:`interface_forces` needs all three). A pair outside that range is
-    flagged in ``viol`` and left to the full law
+    fast path of :func:`interface_forces` needs all three). When a pair leaves that range,
+    the normal-based test (:func:`hpcfdem.fdem.cohesive_pair.pressed_intact_stays_elastic`:
+    pressed, or sheared below τ_min) may still show that the interface cannot initiate:
+    its remaining pairs carry K Δ too, in this step. Otherwise the pairs out of the range
+    are flagged in ``viol`` and left to the full law
     (:func:`hpcfdem.fdem.kernels_gather.pair_list_forces_slots`); an interface with
     lim < 0 is *active*: the full law computes all its pairs.
 
@@ -102,12 +107,13 @@ def linear_pair_forces(x, ia, ib, wk, lim, f, viol):
     x : (3, n) C-contiguous positions [m] (``state.x.T``)
     ia, ib : (i, 3) int node ids of the pairs (side A, side B) of every interface
     wk : (i,) A₀/3 · K [N/m];  lim : (i,) (σ_min / K)² [m²], or −1 for an active interface
+    stiff : (i,) penalty K [Pa/m];  sig_n : σn [Pa];  tau_min2 : min(τ1, τ2)² [Pa²]
     f : (3, n) forces, accumulated [N] (``state.f.T``)
     viol : (i,) uint8, bit k set for pair k out of the linear range (not cleared here)
 
     Returns
     -------
-    (elastic energy of the linear pairs [J], number of interfaces flagged)
+    (elastic energy of the pairs computed here [J], number of interfaces flagged)
     """
     e = 0.0
     nv = 0
@@ -130,9 +136,32 @@ def linear_pair_forces(x, ia, ib, wk, lim, f, viol):
             else:
                 bits |= 1 << k
         if bits:
-            viol[i] = bits
-            nv += 1
+            # out of the hot loop: inlined here the branch slowed the loop by 0.3 ms
+            ep = _pressed_pairs(x, ia, ib, i, bits, w, stiff[i], sig_n, tau_min2, f)
+            if ep < 0.0:
+                viol[i] = bits
+                nv += 1
+            else:
+                e += ep
     return e, nv
+
+
+@njit(cache=True, fastmath=True)
+def _pressed_pairs(x, ia, ib, i, bits, w, K, sig_n, tau_min2, f):
+    """The flagged pairs ``bits`` of intact interface i, when the normal-based test shows
+    that it cannot initiate: their K Δ forces added into f (a node is in one pair of the
+    interface, so adding them after its other pairs keeps each node's order), and their
+    elastic energy returned [J]; −1 (nothing added) when the test fails. x, f : (3, n)."""
+    if not pressed_intact_stays_elastic(x.T, ia[i, 0], ia[i, 1], ia[i, 2], ib[i, 0],
+                                        ib[i, 1], ib[i, 2], K, sig_n, tau_min2):
+        return -1.0
+    e = 0.0
+    for k in range(3):
+        if (bits >> k) & 1:
+            a, b, dx, dy, dz = pair_opening_cm(x, ia, ib, i, k)
+            e += 0.5 * w * (dx * dx + dy * dy + dz * dz)
+            add_pair_force_cm(f, a, b, w * dx, w * dy, w * dz)
+    return e
 
 
 @njit(cache=True)

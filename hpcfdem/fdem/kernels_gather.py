@@ -62,6 +62,8 @@ from .cohesive_pair import (
     intact_stays_elastic,
     pair_law,
     pair_law_values,
+    pair_opening_cm,
+    pressed_intact_stays_elastic,
     shear_frame,
 )
 
@@ -306,12 +308,14 @@ def _deliver_cat(f, F, direct, alldir, i, k, na, nb, wx, wy, wz, cat):
 
 
 @njit(cache=True, fastmath=True)
-def linear_pair_forces_slots(x, ia, ib, wk, lim, slots, alldir, F, direct, f, viol):
+def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, alldir, F,
+                             direct, f, viol):
     """:func:`hpcfdem.fdem.kernels_cohesive.linear_pair_forces` on the slots ``slots`` of a
     rank, delivering like :func:`interface_forces_slots` (category 0).
 
     x : (n, 3) positions [m] (owned rows, then ghosts); ia, ib : (q, 3) local node ids;
-    wk : (q,) A₀/3·K [N/m]; lim : (q,) (σ_min/K)² [m²] or −1 (active); alldir : (q,) bool,
+    wk : (q,) A₀/3·K [N/m]; lim : (q,) (σ_min/K)² [m²] or −1 (active); stiff : (q,) K
+    [Pa/m], sig_n [Pa], tau_min2 [Pa²]: the normal-based test; alldir : (q,) bool,
     all 6 nodes of the slot direct (the common case: a plain scatter, no per-pair test;
     halves the kernel's time on one rank); F : (q, 3, 4); direct : (q, 6) bool;
     f : (n, 3) [N]; viol : (q,) uint8 bit masks (set, not cleared).
@@ -355,8 +359,17 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, slots, alldir, F, direct, f, vi
             else:
                 bits |= 1 << k
         if bits:
-            viol[i] = bits
-            nv += 1
+            if pressed_intact_stays_elastic(x, ia[i, 0], ia[i, 1], ia[i, 2], ib[i, 0],
+                                            ib[i, 1], ib[i, 2], stiff[i], sig_n, tau_min2):
+                for k in range(3):  # as in the serial kernel: one pair per node
+                    if (bits >> k) & 1:
+                        a, b, dx, dy, dz = pair_opening_cm(xt, ia, ib, i, k)
+                        e += 0.5 * w * (dx * dx + dy * dy + dz * dz)
+                        _deliver_cat(f, F, direct, alldir, i, k, a, b, w * dx, w * dy,
+                                     w * dz, 0.0)
+            else:
+                viol[i] = bits
+                nv += 1
     return e, nv
 
 

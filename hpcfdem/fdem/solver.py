@@ -86,10 +86,11 @@ class PairTable:
 
     ia, ib : (i, 3) int32 node ids of side A and side B; wk : (i,) A₀/3 · K [N/m];
     lim : (i,) (σ_min/K)² [m²], −1 once the interface is *active* (computed by the full
-    law every step from then on: it has damage, or one of its pairs once left the linear
-    range); viol : (i rounded up to 8,) uint8 bit masks of the pairs the linear kernel
-    handed over;
-    active : (a,) sorted active interface ids.
+    law every step from then on: it has damage, or a pair left the linear range and the
+    normal-based test could not show that it cannot initiate); stiff : (i,) K [Pa/m],
+    sig_n [Pa], tau_min2 [Pa²]: that test's data; viol : (i rounded up to 8,) uint8 bit
+    masks of the pairs the linear kernel handed over; active : (a,) sorted active
+    interface ids.
 
     Built from the damage at the first split interface phase; from then on only the
     kernels change the damage. Code that edits ``state.dmg`` of a running stepper must call
@@ -102,6 +103,9 @@ class PairTable:
         self.ib = np.ascontiguousarray(state.iface[:, 3:], np.int32)
         self.wk = state.area / 3.0 * state.stiff
         self.lim = (smin / state.stiff) ** 2
+        self.stiff = state.stiff
+        self.sig_n = float(cohesive.sigma_n)
+        self.tau_min2 = float(min(cohesive.tau_1, cohesive.tau_2)) ** 2
         self.viol = np.zeros(-(-state.n_interfaces // 8) * 8, np.uint8)  # 8-byte words
         self.active = np.zeros(0, np.int64)
         self._active_in: dict = {}
@@ -253,7 +257,8 @@ class Stepper:
         if self._pairs is None:
             self._pairs = PairTable(s, c)
         pt = self._pairs
-        e, nv = linear_pair_forces(s.x.T, pt.ia, pt.ib, pt.wk, pt.lim, s.f.T, pt.viol)
+        e, nv = linear_pair_forces(s.x.T, pt.ia, pt.ib, pt.wk, pt.lim, pt.stiff, pt.sig_n,
+                                   pt.tau_min2, s.f.T, pt.viol)
         dfr = dfc = 0.0
         newf = 0
         if self._alldir is None:

@@ -295,8 +295,9 @@ class ParallelStepper(Stepper):
             self._pairs = PairTable(s, c)
         pt = self._pairs
         F, direct = self._F, self._direct
-        e, nv = linear_pair_forces_slots(s.x, pt.ia, pt.ib, pt.wk, pt.lim, slots,
-                                         self._alldir, F, direct, s.f, pt.viol)
+        e, nv = linear_pair_forces_slots(s.x, pt.ia, pt.ib, pt.wk, pt.lim, pt.stiff, pt.sig_n,
+                                         pt.tau_min2, slots, self._alldir, F, direct, s.f,
+                                         pt.viol)
         dfr = dfc = 0.0
         newf = 0
         law = (c.sigma_n, c.tau_1, c.tau_2, c.gc, c.friction, s.dmg, s.slip, self._alldir, F,

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from hpcfdem.fdem.kernels_cohesive import merge_active, take_flagged
+from hpcfdem.fdem.kernels_cohesive import linear_pair_forces, merge_active, take_flagged
 
 
 def test_take_flagged_returns_every_flag_in_order_and_clears_them():
@@ -40,3 +41,40 @@ def test_merge_active_is_the_sorted_union_and_marks_lim():
     lim2 = np.ones(10)
     np.testing.assert_array_equal(merge_active(np.zeros(0, np.int64), np.array([2, 7]), lim2),
                                   [2, 7])
+
+
+def _one_interface(delta):
+    """One interface: side A a triangle in z = 0 (normal +z, A → B), side B = A + Δ."""
+    h = 1e-5
+    a = np.array([[0.0, 0.0, 0.0], [h, 0.0, 0.0], [0.0, h, 0.0]])
+    x = np.vstack([a, a + np.asarray(delta)])  # (6, 3) rows
+    ia = np.array([[0, 1, 2]], np.int32)
+    ib = np.array([[3, 4, 5]], np.int32)
+    return np.ascontiguousarray(x.T), ia, ib
+
+
+@pytest.mark.parametrize("delta, carried", [
+    ((0.0, 0.0, -3e-9), True),   # pressed: K|Δ| = 3 σ_min, cannot initiate
+    ((2e-10, 0.0, -3e-9), True),  # pressed, sheared below τ_min
+    ((3e-9, 0.0, 0.0), False),   # sheared: K|δ_T| = 3 σ_min > τ_min
+    ((0.0, 0.0, 3e-9), False),   # opened: K δn > σn
+])
+def test_linear_kernel_carries_pressed_intact_interfaces_and_flags_the_rest(delta, carried):
+    sig_n, tau_1, tau_2 = 25.3e6, 12.6e6, 8.7e6
+    smin = min(sig_n, tau_1, tau_2)
+    K = smin / 1e-9  # the linear range ends at |Δ| = 1 nm
+    w = 1e-11 / 3.0 * K
+    x, ia, ib = _one_interface(delta)
+    f = np.zeros_like(x)
+    viol = np.zeros(8, np.uint8)
+    e, nv = linear_pair_forces(x, ia, ib, np.array([w]), np.array([(smin / K) ** 2]),
+                               np.array([K]), sig_n, min(tau_1, tau_2) ** 2, f, viol)
+    d = (x[:, 3:] - x[:, :3]).T  # Δ per pair, as the kernel forms it
+    if carried:
+        assert nv == 0 and viol[0] == 0
+        np.testing.assert_allclose(f[:, :3].T, w * d, rtol=1e-14)
+        np.testing.assert_allclose(f[:, 3:].T, -w * d, rtol=1e-14)
+        assert e == pytest.approx(0.5 * w * np.sum(d * d), rel=1e-14)
+    else:
+        assert nv == 1 and viol[0] == 0b111
+        assert not f.any() and e == 0.0
