@@ -308,6 +308,22 @@ def _deliver_cat(f, F, direct, alldir, i, k, na, nb, wx, wy, wz, cat):
 
 
 @njit(cache=True, fastmath=True)
+def _pressed_pairs_slots(x, ia, ib, i, bits, w, K, sig_n, tau_min2, alldir, F, direct, f):
+    """:func:`hpcfdem.fdem.kernels_cohesive._pressed_pairs` for slot i of a rank,
+    delivering with category 0; x, f : (n, 3). Returns the energy [J], or −1."""
+    if not pressed_intact_stays_elastic(x, ia[i, 0], ia[i, 1], ia[i, 2], ib[i, 0],
+                                        ib[i, 1], ib[i, 2], K, sig_n, tau_min2):
+        return -1.0
+    e = 0.0
+    for k in range(3):  # one pair per node: each node's order is kept
+        if (bits >> k) & 1:
+            a, b, dx, dy, dz = pair_opening_cm(x.T, ia, ib, i, k)
+            e += 0.5 * w * (dx * dx + dy * dy + dz * dz)
+            _deliver_cat(f, F, direct, alldir, i, k, a, b, w * dx, w * dy, w * dz, 0.0)
+    return e
+
+
+@njit(cache=True, fastmath=True)
 def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, alldir, F,
                              direct, f, viol):
     """:func:`hpcfdem.fdem.kernels_cohesive.linear_pair_forces` on the slots ``slots`` of a
@@ -359,17 +375,15 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, 
             else:
                 bits |= 1 << k
         if bits:
-            if pressed_intact_stays_elastic(x, ia[i, 0], ia[i, 1], ia[i, 2], ib[i, 0],
-                                            ib[i, 1], ib[i, 2], stiff[i], sig_n, tau_min2):
-                for k in range(3):  # as in the serial kernel: one pair per node
-                    if (bits >> k) & 1:
-                        a, b, dx, dy, dz = pair_opening_cm(xt, ia, ib, i, k)
-                        e += 0.5 * w * (dx * dx + dy * dy + dz * dz)
-                        _deliver_cat(f, F, direct, alldir, i, k, a, b, w * dx, w * dy,
-                                     w * dz, 0.0)
-            else:
+            # out of the loop, as in the serial kernel: inlined here it took the kernel
+            # from 2.9 to 4.8 ms on the 82 157 slots of sphere_5120 (one process, A/B)
+            ep = _pressed_pairs_slots(x, ia, ib, i, bits, w, stiff[i], sig_n, tau_min2,
+                                      alldir, F, direct, f)
+            if ep < 0.0:
                 viol[i] = bits
                 nv += 1
+            else:
+                e += ep
     return e, nv
 
 

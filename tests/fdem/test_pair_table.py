@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from hpcfdem.fdem.kernels_cohesive import linear_pair_forces, merge_active, take_flagged
+from hpcfdem.fdem.kernels_gather import linear_pair_forces_slots
 
 
 def test_take_flagged_returns_every_flag_in_order_and_clears_them():
@@ -78,3 +79,13 @@ def test_linear_kernel_carries_pressed_intact_interfaces_and_flags_the_rest(delt
     else:
         assert nv == 1 and viol[0] == 0b111
         assert not f.any() and e == 0.0
+    # the rank kernel on the same interface (every node direct) gives the same bits
+    fs = np.asfortranarray(np.zeros((6, 3)))
+    vs = np.zeros(8, np.uint8)
+    es, nvs = linear_pair_forces_slots(np.asfortranarray(x.T), ia, ib, np.array([w]),
+                                       np.array([(smin / K) ** 2]), np.array([K]), sig_n,
+                                       min(tau_1, tau_2) ** 2, np.array([0]),
+                                       np.ones(1, np.bool_), np.zeros((1, 3, 4)),
+                                       np.ones((1, 6), np.bool_), fs, vs)
+    np.testing.assert_array_equal(fs, f.T)
+    assert (es, nvs, vs[0]) == (e, nv, viol[0])
