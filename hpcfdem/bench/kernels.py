@@ -51,7 +51,7 @@ def run_bench(args) -> int:
     import numpy as np
 
     from ..fdem.kernels import leapfrog, tet_forces
-    from ..fdem.kernels_cohesive import interface_forces
+    from ..fdem.kernels_cohesive import interface_forces, merge_active, take_flagged
     from ..fdem.kernels_gather import interface_forces_blocks, interface_forces_slots
     from ..fdem.kernels_split import leapfrog_split, tet_forces_split
     from ..fdem.scene import load_scene
@@ -92,6 +92,30 @@ def run_bench(args) -> int:
     def rows_leapfrog():
         leapfrog(xr, vr, fr, inv_r, dt, 0.0)  # the reference kernel on C-ordered rows
 
+    # hand-over of 8 flagged interfaces (the early crush hands ~8 over in every step)
+    pt = st._pairs
+    lim = pt.lim.copy()
+    viol = np.zeros_like(pt.viol)
+    pick = np.sort(np.random.default_rng(0).choice(np.flatnonzero(lim >= 0.0), 8,
+                                                   replace=False))
+    keep = lim[pick].copy()
+
+    def hand_over_numpy():  # the earlier PairTable.handed_over + activate
+        viol[pick] = 3
+        q = np.flatnonzero(viol)
+        bits = viol[q]
+        np.sort(np.concatenate([3 * q[(bits >> k) & 1 == 1] + k for k in range(3)]))
+        viol[q] = 0
+        lim[q] = -1.0
+        np.flatnonzero(lim < 0.0)
+        lim[q] = keep
+
+    def hand_over_numba():
+        viol[pick] = 3
+        q, _ = take_flagged(viol)
+        merge_active(pt.active, q, lim)
+        lim[q] = keep
+
     variants = {
         "tets": {
             "before_rows_4kj": lambda: tet_forces(xr, vr, tets_r, bmat_r, s.vol, st.lam, st.mu,
@@ -108,6 +132,10 @@ def run_bench(args) -> int:
         "full_law": {
             "before_scalar": full_law(interface_forces_slots),
             "after_blocks": full_law(interface_forces_blocks),
+        },
+        "hand_over": {
+            "before_numpy": hand_over_numpy,
+            "after_numba": hand_over_numba,
         },
         "integrate": {
             "before_rows": rows_leapfrog,
