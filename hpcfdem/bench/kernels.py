@@ -51,7 +51,7 @@ def run_bench(args) -> int:
     import numpy as np
 
     from ..fdem.kernels import leapfrog, tet_forces
-    from ..fdem.kernels_cohesive import interface_forces, merge_active, take_flagged
+    from ..fdem.kernels_cohesive import merge_active, take_flagged
     from ..fdem.kernels_gather import interface_forces_blocks, interface_forces_slots
     from ..fdem.kernels_split import leapfrog_split, tet_forces_split
     from ..fdem.scene import load_scene
@@ -124,9 +124,12 @@ def run_bench(args) -> int:
                                                         st.mu, st.beta, fs.T),
         },
         "interfaces": {
-            "before_full_law_rows": lambda: interface_forces(
+            # the issue-6 step: the scalar law with its per-interface fast path on every
+            # interface, on rows (interface_forces now runs the block law, which computes
+            # every branch: not the earlier code)
+            "before_full_law_rows": lambda: interface_forces_slots(
                 xr, iface_r, s.ids, s.area, s.stiff, s.frame_cs, c.sigma_n, c.tau_1, c.tau_2,
-                c.gc, c.friction, dmg, slip, fr),
+                c.gc, c.friction, dmg, slip, alldir, no_f, no_d, fr),
             "after_split_phase": st.interface_phase,
         },
         "full_law": {
