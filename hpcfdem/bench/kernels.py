@@ -110,11 +110,15 @@ def run_bench(args) -> int:
         np.flatnonzero(lim < 0.0)
         lim[q] = keep
 
-    def hand_over_numba():
+    act_buf = np.empty(s.n_interfaces, np.int64)
+    q_buf, pairs_buf = np.empty(64, np.int64), np.empty(192, np.int64)
+
+    def hand_over_numba():  # PairTable.handed_over + activate
         viol[pick] = 3
-        q, _ = take_flagged(viol)
-        merge_active(pt.active, q, lim)
-        lim[q] = keep
+        nq, _ = take_flagged(viol, q_buf, pairs_buf)
+        act_buf[: pt.active.size] = pt.active  # the merge works in place: restore its input
+        merge_active(act_buf, pt.active.size, q_buf[:nq], lim)
+        lim[q_buf[:nq]] = keep
 
     variants = {
         "tets": {

@@ -165,36 +165,27 @@ def _pressed_pairs(x, ia, ib, i, bits, w, K, sig_n, tau_min2, f):
 
 
 @njit(cache=True)
-def take_flagged(viol):
+def take_flagged(viol, q, pairs):
     """The interfaces the linear kernels flagged, and their flagged pairs; clears the flags.
 
     The early crush hands pairs over in every step (~8 interfaces per step on sphere_5120
     at 2.4 µm): the numpy version (``flatnonzero``, a concatenation per pair index, a
     sort) took 190 µs per step, a byte-wise numba scan 66 µs, this scan over 8-byte words
-    about 10 µs.
+    about 10 µs. The outputs go into the caller's buffers (no allocation in the step).
 
     Parameters
     ----------
     viol : (i,) uint8 bit masks, bit k set for pair k of interface i (cleared here); i a
         multiple of 8 (``PairTable`` pads it)
+    q : (≥ m,) int64 buffer for the flagged interface ids
+    pairs : (≥ 3 m,) int64 buffer for the flagged pairs 3 i + k
 
     Returns
     -------
-    (q : (m,) int64 ascending flagged interface ids,
-     pairs : (p,) int64 ascending flagged pairs 3 i + k)
+    (m, p): q[:m] the ascending flagged interfaces, pairs[:p] their ascending flagged
+    pairs; m = −1 (flags left as they are) when q or pairs is too small
     """
     words = viol.view(np.uint64)
-    nq = 0
-    npairs = 0
-    for w in range(words.shape[0]):
-        bytes8 = words[w]
-        while bytes8:  # the word's bytes, low to high (the order does not matter here)
-            b = bytes8 & 7
-            nq += b != 0
-            npairs += (b & 1) + ((b >> 1) & 1) + ((b >> 2) & 1)
-            bytes8 >>= 8
-    q = np.empty(nq, np.int64)
-    pairs = np.empty(npairs, np.int64)
     nq = 0
     npairs = 0
     for w in range(words.shape[0]):
@@ -202,51 +193,53 @@ def take_flagged(viol):
             for i in range(8 * w, 8 * w + 8):
                 b = viol[i]
                 if b:
+                    if nq == q.shape[0] or npairs + 3 > pairs.shape[0]:
+                        return -1, 0
                     q[nq] = i
                     nq += 1
                     for k in range(3):
                         if (b >> k) & 1:
                             pairs[npairs] = 3 * i + k
                             npairs += 1
-            words[w] = 0
-    return q, pairs
+    viol[:] = 0
+    return nq, npairs
 
 
 @njit(cache=True)
-def merge_active(active, ids, lim):
-    """The active list with the interfaces ``ids`` added; their lim set to −1.
+def merge_active(active, n_active, ids, lim):
+    """Add the interfaces ``ids`` to the ascending active list active[:n_active], in
+    place; their lim set to −1.
+
+    A merge from the back into the same buffer, O(a + m), no allocation (rescanning lim
+    with ``flatnonzero`` took 39 µs per call on sphere_5120, numpy's unique + insert
+    25 µs, and both allocate the whole list).
 
     Parameters
     ----------
-    active : (a,) int64 ascending active interface ids
+    active : (≥ a + m,) int64 buffer; active[:n_active] ascending active interface ids
+    n_active : a, the current length
     ids : (m,) int64 ascending, unique ids to activate (already active ones are skipped)
     lim : (i,) linear-range limits [m²], −1 marks an active interface (updated)
 
     Returns
     -------
-    (a + new,) int64 ascending: a sorted merge, O(a + m) (rescanning lim with
-    ``flatnonzero`` took 39 µs per call on sphere_5120, numpy's unique + insert 25 µs)
+    the new length (active[:length] ascending)
     """
     nnew = 0
     for j in range(ids.shape[0]):
         if lim[ids[j]] >= 0.0:
             nnew += 1
-    out = np.empty(active.shape[0] + nnew, np.int64)
-    i = 0
-    n = 0
-    for j in range(ids.shape[0]):
+    i = n_active - 1
+    w = n_active + nnew - 1
+    for j in range(ids.shape[0] - 1, -1, -1):
         d = ids[j]
         if lim[d] < 0.0:
             continue
+        while i >= 0 and active[i] > d:
+            active[w] = active[i]
+            w -= 1
+            i -= 1
+        active[w] = d
+        w -= 1
         lim[d] = -1.0
-        while i < active.shape[0] and active[i] < d:
-            out[n] = active[i]
-            n += 1
-            i += 1
-        out[n] = d
-        n += 1
-    while i < active.shape[0]:
-        out[n] = active[i]
-        n += 1
-        i += 1
-    return out
+    return n_active + nnew

@@ -107,14 +107,20 @@ class PairTable:
         self.sig_n = float(cohesive.sigma_n)
         self.tau_min2 = float(min(cohesive.tau_1, cohesive.tau_2)) ** 2
         self.viol = np.zeros(-(-state.n_interfaces // 8) * 8, np.uint8)  # 8-byte words
-        self.active = np.zeros(0, np.int64)
+        # the active list and the hand-over lists live in buffers: no allocation per step
+        self._active_buf = np.empty(state.n_interfaces, np.int64)
+        self.active = self._active_buf[:0]
+        self._flag_q = np.empty(64, np.int64)
+        self._flag_pairs = np.empty(3 * 64, np.int64)
         self._active_in: dict = {}
         self.activate(np.flatnonzero(np.any(state.dmg > 0.0, axis=1)))
 
     def activate(self, ids: np.ndarray) -> None:
         """Move interfaces ``ids`` (ascending, unique) to the full law for good."""
         if ids.size:
-            self.active = merge_active(self.active, np.asarray(ids, np.int64), self.lim)
+            n = merge_active(self._active_buf, self.active.size, np.asarray(ids, np.int64),
+                             self.lim)
+            self.active = self._active_buf[:n]
             self._active_in.clear()
 
     def active_in(self, ids: np.ndarray) -> np.ndarray:
@@ -128,13 +134,20 @@ class PairTable:
 
     def handed_over(self) -> tuple[np.ndarray, np.ndarray]:
         """(interfaces flagged by the linear kernel, their flagged pairs 3 i + k, sorted);
-        clears the flags."""
-        return take_flagged(self.viol)
+        clears the flags. Views of buffers that the next call overwrites."""
+        while True:
+            nq, npairs = take_flagged(self.viol, self._flag_q, self._flag_pairs)
+            if nq >= 0:
+                return self._flag_q[:nq], self._flag_pairs[:npairs]
+            m = min(2 * self._flag_q.size, self.viol.size)  # grows once or twice per run
+            self._flag_q = np.empty(m, np.int64)
+            self._flag_pairs = np.empty(3 * m, np.int64)
 
     def nbytes(self) -> int:
         """Bytes held by the table's arrays."""
         return int(self.ia.nbytes + self.ib.nbytes + self.wk.nbytes + self.lim.nbytes
-                   + self.viol.nbytes + self.active.nbytes)
+                   + self.viol.nbytes + self._active_buf.nbytes + self._flag_q.nbytes
+                   + self._flag_pairs.nbytes)
 
 
 def _first_mode_omega(material, length: float) -> float:

@@ -18,12 +18,17 @@ def test_take_flagged_returns_every_flag_in_order_and_clears_them():
     want_q = np.flatnonzero(viol)
     want_pairs = np.sort(np.concatenate(
         [3 * want_q[(viol[want_q] >> k) & 1 == 1] + k for k in range(3)]))
-    q, pairs = take_flagged(viol)
+    qb, pb = np.empty(want_q.size, np.int64), np.empty(3 * want_q.size, np.int64)
+    # buffers too small: refused, flags kept
+    assert take_flagged(viol, qb[:10], pb)[0] == -1
+    np.testing.assert_array_equal(np.flatnonzero(viol), want_q)
+    nq, npairs = take_flagged(viol, qb, pb)
+    q, pairs = qb[:nq], pb[:npairs]
     np.testing.assert_array_equal(q, want_q)
     np.testing.assert_array_equal(pairs, want_pairs)
     assert not viol.any()
-    q, pairs = take_flagged(viol)
-    assert q.size == 0 and pairs.size == 0
+    nq, npairs = take_flagged(viol, qb, pb)
+    assert nq == 0 and npairs == 0
 
 
 def test_merge_active_is_the_sorted_union_and_marks_lim():
@@ -34,13 +39,17 @@ def test_merge_active_is_the_sorted_union_and_marks_lim():
     ids = np.sort(np.concatenate([rng.choice(lim.size, 40, replace=False),
                                   active[:5], [0, lim.size - 1]]))
     ids = np.unique(ids).astype(np.int64)
-    out = merge_active(active, ids, lim)
+    buf = np.full(lim.size, -7, np.int64)
+    buf[: active.size] = active
+    out = buf[: merge_active(buf, active.size, ids, lim)]
     np.testing.assert_array_equal(out, np.union1d(active, ids))
     np.testing.assert_array_equal(np.flatnonzero(lim < 0.0), out)
     # activating the empty list, or into an empty list
-    np.testing.assert_array_equal(merge_active(out, np.zeros(0, np.int64), lim), out)
+    np.testing.assert_array_equal(buf[: merge_active(buf, out.size, np.zeros(0, np.int64),
+                                                     lim)], out)
     lim2 = np.ones(10)
-    np.testing.assert_array_equal(merge_active(np.zeros(0, np.int64), np.array([2, 7]), lim2),
+    buf2 = np.empty(10, np.int64)
+    np.testing.assert_array_equal(buf2[: merge_active(buf2, 0, np.array([2, 7]), lim2)],
                                   [2, 7])
 
 
@@ -89,3 +98,20 @@ def test_linear_kernel_carries_pressed_intact_interfaces_and_flags_the_rest(delt
                                        np.ones((1, 6), np.bool_), fs, vs)
     np.testing.assert_array_equal(fs, f.T)
     assert (es, nvs, vs[0]) == (e, nv, viol[0])
+
+
+def test_pair_table_hands_over_more_flags_than_its_first_buffers(repo_root):
+    from hpcfdem.fdem.scene import load_scene
+    from hpcfdem.fdem.solver import PairTable, build_stepper
+
+    scene = load_scene(None, [])
+    st = build_stepper(scene, repo_root / "data/bench/sphere_320.msh")
+    pt = PairTable(st.state, scene.cohesive)
+    ids = np.arange(5, 5 + 3 * 150, 3)  # 150 interfaces: more than the 64 first held
+    pt.viol[ids] = 0b101
+    q, pairs = pt.handed_over()
+    np.testing.assert_array_equal(q, ids)
+    np.testing.assert_array_equal(pairs, np.sort(np.concatenate([3 * ids, 3 * ids + 2])))
+    pt.activate(q)
+    np.testing.assert_array_equal(pt.active, ids)
+    assert np.all(pt.lim[ids] == -1.0) and not pt.viol.any()
