@@ -151,7 +151,11 @@ def _pressed_pairs(x, ia, ib, i, bits, w, K, sig_n, tau_min2, f):
     """The flagged pairs ``bits`` of intact interface i, when the normal-based test shows
     that it cannot initiate: their K Δ forces added into f (a node is in one pair of the
     interface, so adding them after its other pairs keeps each node's order), and their
-    elastic energy returned [J]; −1 (nothing added) when the test fails. x, f : (3, n)."""
+    elastic energy returned [J]; −1 (nothing added) when the test fails. x, f : (3, n).
+
+    The per-slot kernel has its own copy (``kernels_gather._pressed_pairs_slots``, which
+    delivers through the slot flags): one helper for both, called with the serial step's
+    all-direct flags, made this kernel 8–15 % slower in three A/B runs."""
     if not pressed_intact_stays_elastic(x.T, ia[i, 0], ia[i, 1], ia[i, 2], ib[i, 0],
                                         ib[i, 1], ib[i, 2], K, sig_n, tau_min2):
         return -1.0
