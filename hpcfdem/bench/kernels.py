@@ -80,13 +80,13 @@ def run_bench(args) -> int:
     dt = 1e-30  # integration timed without moving anything measurable
 
     active = st._pairs.active if st._pairs is not None else np.zeros(0, np.int64)
-    alldir = np.ones(s.n_interfaces, bool)
+    frow = np.full(s.n_interfaces, -1, np.int32)  # every slot plain: F is never touched
     no_f, no_d = np.zeros((1, 3, 4)), np.zeros((1, 6), bool)
 
     def full_law(kernel):
         dm, sl, ff = s.dmg.copy(), s.slip.copy(), np.zeros(s.x.shape, order="F")
         return lambda: kernel(s.x, s.iface, active, s.area, s.stiff, s.frame_cs, c.sigma_n,
-                              c.tau_1, c.tau_2, c.gc, c.friction, dm, sl, alldir, no_f, no_d,
+                              c.tau_1, c.tau_2, c.gc, c.friction, dm, sl, frow, no_f, no_d,
                               ff)
 
     def rows_leapfrog():
@@ -133,7 +133,7 @@ def run_bench(args) -> int:
             # every branch: not the earlier code)
             "before_full_law_rows": lambda: interface_forces_slots(
                 xr, iface_r, s.ids, s.area, s.stiff, s.frame_cs, c.sigma_n, c.tau_1, c.tau_2,
-                c.gc, c.friction, dmg, slip, alldir, no_f, no_d, fr),
+                c.gc, c.friction, dmg, slip, frow, no_f, no_d, fr),
             "after_split_phase": st.interface_phase,
         },
         "full_law": {

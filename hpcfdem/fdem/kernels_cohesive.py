@@ -81,9 +81,9 @@ def interface_forces(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2, 
     (elastic energy [J], fracture dissipation of this call [J], friction dissipation of
      this call [J], number of node pairs that reached D = 1 in this call)
     """
-    alldir = np.ones(iface.shape[0], np.bool_)
+    frow = np.full(iface.shape[0], -1, np.int32)
     return interface_forces_blocks(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2,
-                                   gc, mu_f, dmg, slip, alldir, np.zeros((1, 3, 4)),
+                                   gc, mu_f, dmg, slip, frow, np.zeros((1, 3, 4)),
                                    np.zeros((1, 6), np.bool_), f)
 
 

@@ -13,6 +13,9 @@ sign``)::
 
     f[n] += Σ_e sign_e F[slot_e, k_e]        entries in ascending global interface id
 
+(the step's F holds a row only for the slots that have a gathered node, ``F[frow[slot]]``:
+a few thousand rows per rank that stay in cache, where a row per slot spanned 4 MB).
+
 A node whose interfaces are all interior takes its forces straight into ``f`` inside the
 kernel (``direct``), as the serial scatter does, in the same ascending order: the F store
 and the gather pass (12 MB of traffic per step on the 42 k-tet sphere, 2–3 ms measured
@@ -41,7 +44,7 @@ add_rows(f, src, rows)                                f[rows] += src[rows]
 pack_rows / unpack_rows, pack_slots / unpack_slots     message buffers of ghosts and forces
 zero_rows(f, rows), add_mapped(f, src, dst, src_rows)  row helpers of the contact exchange
 linear_pair_forces_slots, pair_list_forces_slots, set_category,
-gather_interface_forces_by_category          the split interface phase on slots (issue 10)
+gather_forces_by_category, compact_gather    the split interface phase on slots (issue 10)
 interface_forces_blocks(...)                 the step's full law: ``interface_forces_slots``
                                              in blocks of LAW_BLOCK interfaces (gather into
                                              a dense buffer, the branch-free law vectorised,
@@ -69,20 +72,23 @@ from .cohesive_pair import (
 
 
 @njit(cache=True, inline="always")
-def _deliver_nothing(F, direct, alldir, i, k):
-    """Pair k of slot i carries no force: F[i, k] = 0 where a node gathers it."""
-    if not alldir[i] and not (direct[i, k] and direct[i, 3 + k]):
-        F[i, k, 0] = 0.0
-        F[i, k, 1] = 0.0
-        F[i, k, 2] = 0.0
+def _deliver_nothing(F, direct, frow, i, k):
+    """Pair k of slot i carries no force: its entry of F = 0 where a node gathers it."""
+    r = frow[i]
+    if r >= 0 and not (direct[i, k] and direct[i, 3 + k]):
+        F[r, k, 0] = 0.0
+        F[r, k, 1] = 0.0
+        F[r, k, 2] = 0.0
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def _deliver(f, F, direct, alldir, i, k, na, nb, wx, wy, wz):
+def _deliver(f, F, direct, frow, i, k, na, nb, wx, wy, wz):
     """Force (wx, wy, wz) on side A's node na of pair k of slot i, its opposite on nb:
-    straight into f where the whole slot is direct (``alldir``, the common case: no
-    per-pair test) or the node is direct (the serial scatter), into F otherwise."""
-    if alldir[i]:
+    straight into f where the whole slot is direct (``frow[i] < 0``, the common case: no
+    per-pair test) or the node is direct (the serial scatter), into row frow[i] of F
+    otherwise."""
+    r = frow[i]
+    if r < 0:
         add_pair_force(f, na, nb, wx, wy, wz)
     else:
         da = direct[i, k]
@@ -96,9 +102,9 @@ def _deliver(f, F, direct, alldir, i, k, na, nb, wx, wy, wz):
             f[nb, 1] -= wy
             f[nb, 2] -= wz
         if not (da and db):
-            F[i, k, 0] = wx
-            F[i, k, 1] = wy
-            F[i, k, 2] = wz
+            F[r, k, 0] = wx
+            F[r, k, 1] = wy
+            F[r, k, 2] = wz
 
 
 @njit(cache=True, inline="always")
@@ -111,7 +117,7 @@ def _law_constants(sig_n, tau_1, tau_2):
 
 @njit(cache=True, fastmath=True)
 def interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1, tau_2, gc,
-                           mu_f, dmg, slip, alldir, F, direct, f):
+                           mu_f, dmg, slip, frow, F, direct, f):
     """Cohesive forces of the interfaces in ``slots``: scattered into f for the nodes flagged
     ``direct``, kept in F for the others; damage and slip updated in place.
 
@@ -126,10 +132,13 @@ def interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1,
     mu_f : friction coefficient on damaged points in compression
     dmg : (q, 3) damage per node pair, updated in place (irreversible)
     slip : (q, 3, 2) accumulated tangential slip per node pair [m] (history, in place)
-    alldir : (q,) bool, every node of the slot is direct (plain scatter; the serial step
-        passes all True, and then F and direct are never read: (1, 3, c) / (1, 6) will do)
-    F : (q, 3, c) output: F[slot, k, :3] force on side A's node k [N] (side B: −F),
-        written unless both nodes of pair k are direct
+    frow : (q,) int32, the row of F that holds the slot's entries, or −1 where every node
+        of the slot is direct (plain scatter; the serial step passes all −1, and then F
+        and direct are never read: (1, 3, c) / (1, 6) will do)
+    F : (r, 3, c) output, one row per slot that has a gathered node (a rank's boundary
+        slots: a few thousand rows, which stay in cache, where one row per slot took
+        4 MB): F[frow[slot], k, :3] force on side A's node k [N] (side B: −F), written
+        unless both nodes of pair k are direct
     direct : (q, 6) bool, node column c of the slot takes its force straight into f (all of
         that node's interfaces are in one ascending list computed here; see
         :func:`hpcfdem.parallel.domain.direct_scatter_mask`)
@@ -164,7 +173,7 @@ def interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1,
                 dy = x[nb, 1] - x[na, 1]
                 dz = x[nb, 2] - x[na, 2]
                 e_el += 0.5 * wk * (dx * dx + dy * dy + dz * dz)
-                _deliver(f, F, direct, alldir, i, k, na, nb, wk * dx, wk * dy, wk * dz)
+                _deliver(f, F, direct, frow, i, k, na, nb, wk * dx, wk * dy, wk * dz)
             continue
         nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z = shear_frame(x, a0, a1, a2, b0, b1, b2)
         for k in range(3):
@@ -178,9 +187,9 @@ def interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1,
             d_fric += dfc
             n_new_failed += nf
             if carries:
-                _deliver(f, F, direct, alldir, i, k, na, nb, w * tx, w * ty, w * tz)
+                _deliver(f, F, direct, frow, i, k, na, nb, w * tx, w * ty, w * tz)
             else:
-                _deliver_nothing(F, direct, alldir, i, k)
+                _deliver_nothing(F, direct, frow, i, k)
     return e_el, d_frac, d_fric, n_new_failed
 
 
@@ -299,16 +308,17 @@ def add_mapped(f, src, dst_rows, src_rows):
 
 
 @njit(cache=True, inline="always")
-def _deliver_cat(f, F, direct, alldir, i, k, na, nb, wx, wy, wz, cat):
-    """:func:`_deliver` with the category of the entry stored in F[i, k, 3] (where F is
-    written: a pair whose two nodes are direct touches F not at all)."""
-    _deliver(f, F, direct, alldir, i, k, na, nb, wx, wy, wz)
-    if not alldir[i] and not (direct[i, k] and direct[i, 3 + k]):
-        F[i, k, 3] = cat
+def _deliver_cat(f, F, direct, frow, i, k, na, nb, wx, wy, wz, cat):
+    """:func:`_deliver` with the category of the entry stored in F[frow[i], k, 3] (where F
+    is written: a pair whose two nodes are direct touches F not at all)."""
+    _deliver(f, F, direct, frow, i, k, na, nb, wx, wy, wz)
+    r = frow[i]
+    if r >= 0 and not (direct[i, k] and direct[i, 3 + k]):
+        F[r, k, 3] = cat
 
 
 @njit(cache=True, fastmath=True)
-def _pressed_pairs_slots(x, ia, ib, i, bits, w, K, sig_n, tau_min2, alldir, F, direct, f):
+def _pressed_pairs_slots(x, ia, ib, i, bits, w, K, sig_n, tau_min2, frow, F, direct, f):
     """:func:`hpcfdem.fdem.kernels_cohesive._pressed_pairs` for slot i of a rank,
     delivering with category 0; x, f : (n, 3). Returns the energy [J], or −1."""
     if not pressed_intact_stays_elastic(x, ia[i, 0], ia[i, 1], ia[i, 2], ib[i, 0],
@@ -319,22 +329,22 @@ def _pressed_pairs_slots(x, ia, ib, i, bits, w, K, sig_n, tau_min2, alldir, F, d
         if (bits >> k) & 1:
             a, b, dx, dy, dz = pair_opening_cm(x.T, ia, ib, i, k)
             e += 0.5 * w * (dx * dx + dy * dy + dz * dz)
-            _deliver_cat(f, F, direct, alldir, i, k, a, b, w * dx, w * dy, w * dz, 0.0)
+            _deliver_cat(f, F, direct, frow, i, k, a, b, w * dx, w * dy, w * dz, 0.0)
     return e
 
 
 @njit(cache=True, fastmath=True)
-def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, alldir, F,
+def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, frow, F,
                              direct, f, viol):
     """:func:`hpcfdem.fdem.kernels_cohesive.linear_pair_forces` on the slots ``slots`` of a
     rank, delivering like :func:`interface_forces_slots` (category 0).
 
     x : (n, 3) positions [m] (owned rows, then ghosts); ia, ib : (q, 3) local node ids;
     wk : (q,) A₀/3·K [N/m]; lim : (q,) (σ_min/K)² [m²] or −1 (active); stiff : (q,) K
-    [Pa/m], sig_n [Pa], tau_min2 [Pa²]: the normal-based test; alldir : (q,) bool,
-    all 6 nodes of the slot direct (the common case: a plain scatter, no per-pair test;
-    halves the kernel's time on one rank); F : (q, 3, 4); direct : (q, 6) bool;
-    f : (n, 3) [N]; viol : (q,) uint8 bit masks (set, not cleared).
+    [Pa/m], sig_n [Pa], tau_min2 [Pa²]: the normal-based test; frow : (q,) int32 row of
+    the slot in F, −1 where all 6 nodes of the slot are direct (the common case: a plain
+    scatter, no per-pair test; halves the kernel's time on one rank); F : (r, 3, 4);
+    direct : (q, 6) bool; f : (n, 3) [N]; viol : (q,) uint8 bit masks (set, not cleared).
 
     Returns (elastic energy [J], number of slots flagged).
     """
@@ -356,7 +366,7 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, 
         # _deliver_cat it is reloaded after every store (f may alias it for LLVM); this
         # kernel on the 82 157 slots of sphere_5120 on 1 rank: 11.2 ms that way, 2.8 ms
         # hoisted (measured in one process)
-        plain = alldir[i]
+        plain = frow[i] < 0
         bits = 0
         for k in range(3):
             a = ia[i, k]
@@ -370,7 +380,7 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, 
                 if plain:
                     add_pair_force_cm(ft, a, b, w * dx, w * dy, w * dz)
                 else:
-                    _deliver_cat(f, F, direct, alldir, i, k, a, b, w * dx, w * dy, w * dz,
+                    _deliver_cat(f, F, direct, frow, i, k, a, b, w * dx, w * dy, w * dz,
                                  0.0)
             else:
                 bits |= 1 << k
@@ -378,7 +388,7 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, 
             # out of the loop, as in the serial kernel: inlined here it took the kernel
             # from 2.9 to 4.8 ms on the 82 157 slots of sphere_5120 (one process, A/B)
             ep = _pressed_pairs_slots(x, ia, ib, i, bits, w, stiff[i], sig_n, tau_min2,
-                                      alldir, F, direct, f)
+                                      frow, F, direct, f)
             if ep < 0.0:
                 viol[i] = bits
                 nv += 1
@@ -389,7 +399,7 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, 
 
 @njit(cache=True, fastmath=True)
 def pair_list_forces_slots(x, iface, pairs, area, stiff, sig_n, tau_1, tau_2, gc, mu_f, dmg,
-                           slip, alldir, F, direct, f):
+                           slip, frow, F, direct, f):
     """Full cohesive law of single node pairs ``pairs`` (pair p is pair p mod 3 of slot
     p div 3): the pairs a step hands over from the linear kernel to the full law, the
     other pairs of their interfaces having been computed linearly in the same step.
@@ -423,36 +433,46 @@ def pair_list_forces_slots(x, iface, pairs, area, stiff, sig_n, tau_1, tau_2, gc
         d_fric += dfc
         n_new_failed += nf
         if carries:
-            _deliver_cat(f, F, direct, alldir, i, k, na, nb, w * tx, w * ty, w * tz, 2.0)
+            _deliver_cat(f, F, direct, frow, i, k, na, nb, w * tx, w * ty, w * tz, 2.0)
         else:
-            _deliver_nothing(F, direct, alldir, i, k)
-            if not alldir[i] and not (direct[i, k] and direct[i, 3 + k]):
-                F[i, k, 3] = 2.0
+            _deliver_nothing(F, direct, frow, i, k)
+            r = frow[i]
+            if r >= 0 and not (direct[i, k] and direct[i, 3 + k]):
+                F[r, k, 3] = 2.0
     return e_el, d_frac, d_fric, n_new_failed
 
 
 @njit(cache=True)
-def set_category(F, slots, cat):
-    """F[slots, :, 3] = cat (the category of every entry of the slots ``slots``)."""
+def set_category(F, frow, slots, cat):
+    """F[frow[slots], :, 3] = cat: the category of every entry of the slots ``slots`` that
+    have a row in F (frow ≥ 0; the other slots deliver straight into f)."""
     for q in range(slots.shape[0]):
-        for k in range(3):
-            F[slots[q], k, 3] = cat
+        r = frow[slots[q]]
+        if r >= 0:
+            for k in range(3):
+                F[r, k, 3] = cat
 
 
 @njit(cache=True)
-def gather_interface_forces_by_category(F, ptr, slot, k, sign, f, nodes):
-    """:func:`gather_interface_forces` category by category: f[n] += Σ sign·F[slot, k] over
-    the entries of category 0, then 1, then 2 (F[slot, k, 3]), each in ascending global
+def gather_forces_by_category(F, ptr, row, k, sign, f, nodes):
+    """The gather of the split phase, category by category: f[n] += Σ sign·F[row, k] over
+    the entries of category 0, then 1, then 2 (F[row, k, 3]), each in ascending global
     interface id: the order in which the split kernels add into f on one rank.
-    No fastmath (the order is the point)."""
+    No fastmath (the order is the point).
+
+    A compact list (:func:`compact_gather`): the entries of nodes[q] are ptr[q]:ptr[q + 1]
+    of row, k, sign, with row the node's slots' rows in F. Read through the plan's
+    CSR over every owned node and a row of F per slot, the gather of sphere_5120 on 2
+    ranks took 0.70–0.85 ms with cold caches; compact, 0.36–0.44 ms (2 600 nodes, 7 600
+    entries per rank)."""
     for q in range(nodes.shape[0]):
         n = nodes[q]
         fx = f[n, 0]
         fy = f[n, 1]
         fz = f[n, 2]
         for cat in range(3):
-            for e in range(ptr[n], ptr[n + 1]):
-                s = slot[e]
+            for e in range(ptr[q], ptr[q + 1]):
+                s = row[e]
                 j = k[e]
                 if F[s, j, 3] == cat:
                     g = sign[e]
@@ -462,6 +482,34 @@ def gather_interface_forces_by_category(F, ptr, slot, k, sign, f, nodes):
         f[n, 0] = fx
         f[n, 1] = fy
         f[n, 2] = fz
+
+
+def compact_gather(ptr, slot, k, sign, frow, nodes):
+    """The gather entries of ``nodes`` in their own compact lists, for
+    :func:`gather_forces_by_category`.
+
+    Parameters
+    ----------
+    ptr : (n_owned + 1,) CSR pointers over the owned nodes (the halo plan's gather_ptr)
+    slot, k, sign : (e,) the plan's entries: slot, node pair index 0..2, ±1.0
+    frow : (q,) int32 row of each slot in F (≥ 0 for every slot of a gathered node)
+    nodes : (m,) owned nodes to gather
+
+    Returns
+    -------
+    (ptr (m + 1,) int64, row (e_m,) int32, k (e_m,) int8, sign (e_m,) float64): the
+    entries of nodes[q] are ptr[q]:ptr[q + 1], in the plan's order
+    """
+    nodes = np.asarray(nodes, np.int64)
+    cnt = ptr[nodes + 1] - ptr[nodes]
+    cptr = np.zeros(nodes.size + 1, np.int64)
+    np.cumsum(cnt, out=cptr[1:])
+    ent = np.repeat(ptr[nodes] - cptr[:-1], cnt) + np.arange(cptr[-1])
+    row = frow[slot[ent]]
+    if row.size and row.min() < 0:
+        raise ValueError("compact_gather: a gathered entry's slot has no row in F")
+    return (cptr, np.ascontiguousarray(row, np.int32), np.ascontiguousarray(k[ent], np.int8),
+            np.ascontiguousarray(sign[ent], np.float64))
 
 
 # ---- the full law in blocks: gather, a branch-free law LLVM vectorises, scatter ---------
@@ -612,7 +660,7 @@ def _law_block(nq, buf, inv_sn, inv_t1, inv_t2, gc, mu_f, sig_n, smin2, tau_min2
 
 
 @njit(cache=True)
-def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, alldir, F, direct, f):
+def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, frow, F, direct, f):
     """Deliver the forces of a computed block in slot order (the serial scatter order),
     store damage and slip; returns the block's (elastic energy, fracture, friction
     dissipation [J], failed pairs) summed in that order."""
@@ -624,7 +672,7 @@ def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, alldir, F, direct, f):
     nf = 0.0
     for c in range(nq):
         i = slots[q0 + c]
-        plain = alldir[i]  # read once per slot (see linear_pair_forces_slots)
+        plain = frow[i] < 0  # read once per slot (see linear_pair_forces_slots)
         for k in range(3):
             na = iface[i, k]
             nb = iface[i, 3 + k]
@@ -634,9 +682,9 @@ def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, alldir, F, direct, f):
             if plain and buf[o + (_OUT_CAR + k) * B + c] != 0.0:
                 add_pair_force(f, na, nb, fx, fy, fz)
             elif buf[o + (_OUT_CAR + k) * B + c] != 0.0:
-                _deliver(f, F, direct, alldir, i, k, na, nb, fx, fy, fz)
+                _deliver(f, F, direct, frow, i, k, na, nb, fx, fy, fz)
             else:
-                _deliver_nothing(F, direct, alldir, i, k)
+                _deliver_nothing(F, direct, frow, i, k)
             dmg[i, k] = buf[o + (_OUT_DMG + k) * B + c]
             slip[i, k, 0] = buf[o + (_OUT_SLIP + 2 * k) * B + c]
             slip[i, k, 1] = buf[o + (_OUT_SLIP + 2 * k + 1) * B + c]
@@ -649,7 +697,7 @@ def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, alldir, F, direct, f):
 
 @njit(cache=True)
 def interface_forces_blocks(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1, tau_2, gc,
-                            mu_f, dmg, slip, alldir, F, direct, f):
+                            mu_f, dmg, slip, frow, F, direct, f):
     """:func:`interface_forces_slots` in blocks of LAW_BLOCK interfaces: gather each
     block's inputs into a dense buffer, run the branch-free law over it (vectorised),
     deliver in slot order. The same arguments and returns; the same forces, damage and
@@ -665,7 +713,7 @@ def interface_forces_blocks(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1
         nq = min(LAW_BLOCK, m - q0)
         _gather_block(x, iface, slots, q0, nq, area, stiff, dmg, slip, buf)
         _law_block(np.uint64(nq), buf, inv_sn, inv_t1, inv_t2, gc, mu_f, sig_n, smin2, tau_min2)
-        e, fr, fc, nf = _scatter_block(iface, slots, q0, nq, buf, dmg, slip, alldir, F, direct, f)
+        e, fr, fc, nf = _scatter_block(iface, slots, q0, nq, buf, dmg, slip, frow, F, direct, f)
         e_el += e
         d_frac += fr
         d_fric += fc

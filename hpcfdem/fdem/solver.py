@@ -204,9 +204,10 @@ class Stepper:
         self._frag = None
         self._p_visc = 0.0
         self._pairs: PairTable | None = None  # built at the first split interface phase
-        # delivery of the slot kernels in a serial step: every node direct (so F and the
-        # per-node flags are never read; allocated once, at the first interface phase)
-        self._alldir: np.ndarray | None = None
+        # delivery of the slot kernels in a serial step: every node direct, no slot has a
+        # row in F (so F and the per-node flags are never read; allocated once, at the
+        # first interface phase)
+        self._frow: np.ndarray | None = None
         self._no_F = np.zeros((1, 3, 4))
         self._no_direct = np.zeros((1, 6), bool)
         if not state.shared and not np.array_equal(state.tets[:, 1:2] - state.tets[:, :1],
@@ -274,9 +275,9 @@ class Stepper:
                                    pt.tau_min2, s.f.T, pt.viol)
         dfr = dfc = 0.0
         newf = 0
-        if self._alldir is None:
-            self._alldir = np.ones(s.n_interfaces, bool)
-        law = (c.sigma_n, c.tau_1, c.tau_2, c.gc, c.friction, s.dmg, s.slip, self._alldir,
+        if self._frow is None:
+            self._frow = np.full(s.n_interfaces, -1, np.int32)
+        law = (c.sigma_n, c.tau_1, c.tau_2, c.gc, c.friction, s.dmg, s.slip, self._frow,
                self._no_F, self._no_direct, s.f)
         if pt.active.size:
             e2, dfr, dfc, newf = interface_forces_blocks(s.x, s.iface, pt.active, s.area,

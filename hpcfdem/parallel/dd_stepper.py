@@ -20,7 +20,8 @@ One step (``ParallelStepper.step``)::
                            each returned halo force is 3 doubles + its category)
     3 interior forces      tets (f = f_tet) + interior interfaces: nodes whose interfaces
                            are all interior take them straight into f (the serial
-                           scatter order), boundary nodes' pairs go to F[slot] ← overlap
+                           scatter order), boundary nodes' pairs go to F (a row per
+                           boundary slot)                                   ← overlap
     4 wait ghosts          unpack the neighbours' x into the ghost rows
     5 halo interfaces      F of the halo-compute slots (ghost rows are plain rows of x)
     6 send halo forces     pack F[halo-compute slots], Start the sends
@@ -85,7 +86,8 @@ from ..fdem.fragments import fragment_labels
 from ..fdem.kernels import min_det_f
 from ..fdem.kernels_gather import (
     add_mapped,
-    gather_interface_forces_by_category,
+    compact_gather,
+    gather_forces_by_category,
     interface_forces_blocks,
     linear_pair_forces_slots,
     pack_rows,
@@ -201,8 +203,6 @@ class ParallelStepper(Stepper):
                                         "platens", "reduce", "contact", "integrate")}
         self.clock = time.perf_counter  # phase timer clock (time.thread_time: CPU only)
         self._newf = 0
-        # per-slot forces and, in column 3, the category of the entry (split phase)
-        self._F = np.zeros((dom.state.n_interfaces, 3, 4))
         self._red = np.zeros(3)
         self._red_out = np.zeros(3)
         self._split_gather()
@@ -210,19 +210,31 @@ class ParallelStepper(Stepper):
         self._setup_contact()
 
     def _split_gather(self) -> None:
-        """Direct-scatter flags, and the gathered nodes split by whether they wait for a
-        received force (the others are gathered while the forces travel)."""
+        """Direct-scatter flags, the rows of F, and the gathered nodes split by whether
+        they wait for a received force (the others are gathered while the forces travel),
+        each list with its own compact entries (:func:`compact_gather`)."""
         pl = self.plan
         self._direct, gathered = direct_scatter_mask(pl)
-        self._alldir = np.ascontiguousarray(self._direct.all(axis=1))
         recv = np.zeros(self.state.n_interfaces, bool)
         for r in pl.recv_force_slots:
             recv[r] = True
+        # a row of F for every slot with a node that is not direct (boundary slots: about
+        # 7 % of a rank's slots on sphere_5120 at 2 ranks) and every halo-receive slot;
+        # the other slots scatter straight into f (frow = −1)
+        has_row = ~self._direct.all(axis=1) | recv
+        self._frow = np.full(self.state.n_interfaces, -1, np.int32)
+        self._frow[has_row] = np.arange(int(has_row.sum()), dtype=np.int32)
+        # per-row forces and, in column 3, the category of the entry (split phase)
+        self._F = np.zeros((max(int(has_row.sum()), 1), 3, 4))
         ent_node = np.repeat(np.arange(pl.n_owned), np.diff(pl.gather_ptr))
         waits = np.zeros(pl.n_owned, bool)
         waits[ent_node[recv[pl.gather_slot]]] = True
         self._gather_early = gathered[~waits[gathered]]
         self._gather_late = gathered[waits[gathered]]
+        self._gather_lists = [
+            (nodes,) + compact_gather(pl.gather_ptr, pl.gather_slot, pl.gather_k,
+                                      pl.gather_sign, self._frow, nodes)
+            for nodes in (self._gather_early, self._gather_late)]
 
     # ---- messages -----------------------------------------------------------------
     def _setup_halo(self) -> None:
@@ -237,7 +249,7 @@ class ParallelStepper(Stepper):
             self._ghost_rows.append(np.arange(pl.n_owned + g0, pl.n_owned + g1, dtype=np.int64))
             gr = np.zeros((g1 - g0, 3))
             gs = np.zeros((pl.send_nodes[pi].shape[0], 3))
-            fr = np.zeros((pl.recv_force_slots[pi].shape[0], 3, 4))
+            fr = np.zeros((pl.recv_force_slots[pi].shape[0], 3, 4))  # F rows, as they lie
             fs = np.zeros((pl.send_force_slots[pi].shape[0], 3, 4))
             self._gx_recv.append(gr)
             self._gx_send.append(gs)
@@ -252,7 +264,17 @@ class ParallelStepper(Stepper):
         self._force_recv_reqs = recv_reqs[1::2]
         self._send_x_reqs = send_x
         self._send_f_reqs = send_f
+        # the rows of F that the force messages carry
+        self._send_rows = [self._rows_of(sl) for sl in pl.send_force_slots]
+        self._recv_rows = [self._rows_of(sl) for sl in pl.recv_force_slots]
         self.halo_bytes_per_step = int(sum(b.nbytes for b in self._gx_send + self._f_send))
+
+    def _rows_of(self, slots: np.ndarray) -> np.ndarray:
+        """Rows of F of the slots ``slots`` (each must have one)."""
+        rows = self._frow[slots].astype(np.int64)
+        if rows.size and rows.min() < 0:
+            raise SimulationError("halo plan: a force-message slot has no row in F")
+        return rows
 
     def free(self) -> None:
         """Release the persistent requests (call once, after the run)."""
@@ -294,19 +316,18 @@ class ParallelStepper(Stepper):
         if self._pairs is None:
             self._pairs = PairTable(s, c)
         pt = self._pairs
-        F, direct = self._F, self._direct
+        F, direct, frow = self._F, self._direct, self._frow
         e, nv = linear_pair_forces_slots(s.x, pt.ia, pt.ib, pt.wk, pt.lim, pt.stiff, pt.sig_n,
-                                         pt.tau_min2, slots, self._alldir, F, direct, s.f,
-                                         pt.viol)
+                                         pt.tau_min2, slots, frow, F, direct, s.f, pt.viol)
         dfr = dfc = 0.0
         newf = 0
-        law = (c.sigma_n, c.tau_1, c.tau_2, c.gc, c.friction, s.dmg, s.slip, self._alldir, F,
-               direct, s.f)
+        law = (c.sigma_n, c.tau_1, c.tau_2, c.gc, c.friction, s.dmg, s.slip, frow, F, direct,
+               s.f)
         act = pt.active_in(slots)
         if act.size:
             e2, dfr, dfc, newf = interface_forces_blocks(s.x, s.iface, act, s.area, s.stiff,
                                                         s.frame_cs, *law)
-            set_category(F, act, 1.0)
+            set_category(F, frow, act, 1.0)
             e += e2
         if nv:
             flagged, pairs = pt.handed_over()
@@ -368,28 +389,28 @@ class ParallelStepper(Stepper):
         self.interface_phase(pl.halo_slots)
         # 6 pack and send the halo forces back to the neighbours that own those nodes
         for pi in range(len(self._f_send)):
-            pack_slots(self._F, pl.send_force_slots[pi], self._f_send[pi])
+            pack_slots(self._F, self._send_rows[pi], self._f_send[pi])
         if self._send_f_reqs:
             MPI.Prequest.Startall(self._send_f_reqs)
         t3 = clock() if timing else 0.0
         # 7 gather the nodes that need no received force while the forces travel
         if s.n_interfaces:
-            gather_interface_forces_by_category(self._F, pl.gather_ptr, pl.gather_slot, pl.gather_k,
-                                    pl.gather_sign, s.f, self._gather_early)
+            nodes, ptr, row, k, sign = self._gather_lists[0]
+            gather_forces_by_category(self._F, ptr, row, k, sign, s.f, nodes)
         t4 = clock() if timing else 0.0
         # 8 wait for the halo-receive forces (and for our own sends to complete)
         if self._force_recv_reqs:
             MPI.Request.Waitall(self._force_recv_reqs)
         for pi in range(len(self._f_recv)):
-            unpack_slots(self._f_recv[pi], self._F, pl.recv_force_slots[pi])
+            unpack_slots(self._f_recv[pi], self._F, self._recv_rows[pi])
         if self._send_x_reqs:
             MPI.Request.Waitall(self._send_x_reqs)
             MPI.Request.Waitall(self._send_f_reqs)
         t5 = clock() if timing else 0.0
         # 9 gather the remaining nodes (each node in global interface order)
         if s.n_interfaces:
-            gather_interface_forces_by_category(self._F, pl.gather_ptr, pl.gather_slot, pl.gather_k,
-                                    pl.gather_sign, s.f, self._gather_late)
+            nodes, ptr, row, k, sign = self._gather_lists[1]
+            gather_forces_by_category(self._F, ptr, row, k, sign, s.f, nodes)
         t6 = clock() if timing else 0.0
         # 10 platens: the serial phase on the owned surface nodes (rank-local F_bot, F_top)
         self.platen_phase()

@@ -43,9 +43,9 @@ def loaded(repo_root):
 def _run(kernel, scene, s, ids):
     c = scene.cohesive
     dmg, slip, f = s.dmg.copy(), s.slip.copy(), np.zeros_like(s.x)
-    alldir = np.ones(s.n_interfaces, bool)
+    frow = np.full(s.n_interfaces, -1, np.int32)  # every slot plain
     out = kernel(s.x, s.iface, ids, s.area, s.stiff, s.frame_cs, c.sigma_n, c.tau_1, c.tau_2,
-                 c.gc, c.friction, dmg, slip, alldir, np.zeros((1, 3, 4)),
+                 c.gc, c.friction, dmg, slip, frow, np.zeros((1, 3, 4)),
                  np.zeros((1, 6), bool), f)
     return out, dmg, slip, f
 

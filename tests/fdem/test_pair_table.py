@@ -94,7 +94,7 @@ def test_linear_kernel_carries_pressed_intact_interfaces_and_flags_the_rest(delt
     es, nvs = linear_pair_forces_slots(np.asfortranarray(x.T), ia, ib, np.array([w]),
                                        np.array([(smin / K) ** 2]), np.array([K]), sig_n,
                                        min(tau_1, tau_2) ** 2, np.array([0]),
-                                       np.ones(1, np.bool_), np.zeros((1, 3, 4)),
+                                       np.full(1, -1, np.int32), np.zeros((1, 3, 4)),
                                        np.ones((1, 6), np.bool_), fs, vs)
     np.testing.assert_array_equal(fs, f.T)
     assert (es, nvs, vs[0]) == (e, nv, viol[0])

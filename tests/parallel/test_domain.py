@@ -10,7 +10,12 @@ import pytest
 
 from hpcfdem.fdem.kernels import tet_forces
 from hpcfdem.fdem.kernels_cohesive import interface_forces
-from hpcfdem.fdem.kernels_gather import gather_interface_forces, interface_forces_blocks
+from hpcfdem.fdem.kernels_gather import (
+    compact_gather,
+    gather_forces_by_category,
+    gather_interface_forces,
+    interface_forces_blocks,
+)
 from hpcfdem.fdem.scene import Scene
 from hpcfdem.fdem.solver import prepare_mesh
 from hpcfdem.fdem.state import build_state
@@ -95,12 +100,14 @@ def test_one_force_evaluation_rank_by_rank_is_bitwise_serial(grain, nranks):
             else:  # every node gathers
                 direct, g = np.zeros((s.n_interfaces, 6), bool), np.arange(d.n_owned)
             gathered.append(g)
-            alldir = direct.all(axis=1)  # slots whose 6 nodes all scatter: the plain path
+            # slots whose 6 nodes all scatter take the plain path (no row in F); F has a
+            # row per slot here, so that row = slot for the others
+            frow = np.where(direct.all(axis=1), -1, np.arange(s.n_interfaces)).astype(np.int32)
             dmg, slip = s.dmg.copy(), s.slip.copy()
             interface_forces_blocks(s.x, s.iface, d.plan.interior_slots, s.area, s.stiff,
-                                    s.frame_cs, *args, dmg, slip, alldir, Fd, direct, s.f)
+                                    s.frame_cs, *args, dmg, slip, frow, Fd, direct, s.f)
             interface_forces_blocks(s.x, s.iface, d.plan.halo_slots, s.area, s.stiff,
-                                    s.frame_cs, *args, dmg, slip, alldir, Fd, direct, s.f)
+                                    s.frame_cs, *args, dmg, slip, frow, Fd, direct, s.f)
             cs = d.plan.compute_slots
             dmg_g[s.ids[cs]] = dmg[cs]
             slip_g[s.ids[cs]] = slip[cs]
@@ -148,3 +155,41 @@ def test_owned_node_omega_gives_the_serial_time_step(grain):
     w_max = max(float(sum(nodal_omega_sq(d, scene.material, 1e3).values()).max())
                 for d in doms)
     assert np.sqrt(w_max) == info.omega_max
+
+
+@pytest.mark.parametrize("nranks", [2, 3])
+def test_compact_gather_adds_by_category_in_plan_order(grain, nranks):
+    """The step's gather (a row of F per boundary slot only, compact entry lists) adds, per
+    gathered node, its category-0 entries, then 1, then 2, each in the plan's order."""
+    _, doms = _shares(grain, nranks)
+    rng = np.random.default_rng(3)
+    for d in doms:
+        p = d.plan
+        direct, gathered = direct_scatter_mask(p)
+        has_row = ~direct.all(axis=1)
+        frow = np.full(d.state.n_interfaces, -1, np.int32)
+        frow[has_row] = np.arange(int(has_row.sum()), dtype=np.int32)
+        F = rng.standard_normal((int(has_row.sum()), 3, 4))
+        F[:, :, 3] = rng.integers(0, 3, F.shape[:2])
+        f0 = np.asfortranarray(rng.standard_normal((d.state.n_nodes, 3)))
+        ref = f0.copy()
+        for n in gathered:
+            ent = range(p.gather_ptr[n], p.gather_ptr[n + 1])
+            for cat in range(3):
+                for e in ent:
+                    row = F[frow[p.gather_slot[e]], p.gather_k[e]]
+                    if row[3] == cat:
+                        ref[n] += p.gather_sign[e] * row[:3]
+        nodes = gathered[::-1].copy()  # any node order: the entries follow their node
+        f = f0.copy(order="F")
+        ptr, row, k, sign = compact_gather(p.gather_ptr, p.gather_slot, p.gather_k,
+                                           p.gather_sign, frow, nodes)
+        gather_forces_by_category(F, ptr, row, k, sign, f, nodes)
+        np.testing.assert_array_equal(f, ref)
+        untouched = np.setdiff1d(np.arange(d.state.n_nodes), gathered)
+        np.testing.assert_array_equal(f[untouched], f0[untouched])
+        # a gathered entry whose slot has no row is refused, not read out of bounds
+        bad = frow.copy()
+        bad[p.gather_slot[p.gather_ptr[gathered[0]]]] = -1
+        with pytest.raises(ValueError, match="no row in F"):
+            compact_gather(p.gather_ptr, p.gather_slot, p.gather_k, p.gather_sign, bad, nodes)
