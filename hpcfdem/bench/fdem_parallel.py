@@ -16,6 +16,11 @@ of the slowest rank's step time, and ``s_per_step_min`` / ``speedup_min`` its fa
 step: the wall clock of the steps in which the scheduler left the ranks alone (robust on a
 shared machine; reported beside the mean, never instead of it).
 
+The 1-rank launch also times the serial Stepper on the same mesh
+(``serial_s_per_step``, ``speedup_vs_serial_stepper``): the decomposed code on one rank
+is slower than the serial solver (slot lists, delivery flags), so the speed-up against
+the serial solver is the lower, honest figure of what a second core buys.
+
 Stand-alone: ``python -m hpcfdem.bench.fdem_parallel --ranks 1,2 --mesh M --json``.
 Hook into ``hpcfdem bench fdem``: ``add_ranks_argument(parser)`` in its ``register`` and,
 first thing in its run function, ``if getattr(args, "ranks", None): return run_ranks(args)``.
@@ -94,6 +99,7 @@ def worker(args) -> dict | None:
         st.step()
     cpu_phases = dict(st.timers)
     cpu_compute = sum(v for k, v in cpu_phases.items() if k not in ("halo_wait", "reduce"))
+    serial = _serial_step_times(scene, args, n) if comm.Get_size() == 1 else None
     pl = st.plan
     mine = {
         "tets": int(pl.tets.shape[0]),
@@ -133,7 +139,31 @@ def worker(args) -> dict | None:
         "setup_s": setup_s,
         "warmup_s_incl_compile": warm_s,
         "finite": bool(finite),
+        "serial_stepper": serial,
     }
+
+
+def _serial_step_times(scene, args, n: int) -> dict:
+    """The serial Stepper (:mod:`hpcfdem.fdem.solver`) on the same mesh, timed like the
+    worker's plain pass (wall clock of ``n`` steps after the warm-up): the baseline
+    against which a decomposed run must be judged, next to the decomposed code on one
+    rank (which carries the slot indirection and per-slot delivery flags)."""
+    import numpy as np
+
+    from ..fdem.solver import build_stepper
+
+    ser = build_stepper(scene, args.mesh)
+    for _ in range(max(args.warmup, 1)):
+        ser.step()
+    per_step = np.empty(n)
+    t0 = time.perf_counter()
+    for i in range(n):
+        ts = time.perf_counter()
+        ser.step()
+        per_step[i] = time.perf_counter() - ts
+    wall = time.perf_counter() - t0
+    return {"s_per_step": wall / n, "s_per_step_min": float(per_step.min()),
+            "s_per_step_p10": float(np.percentile(per_step, 10))}
 
 
 def project_step(n_tets: float, ranks: int, s_per_tet: float, *, cut_coeff: float = 4.5,
@@ -205,6 +235,7 @@ def run_ranks(args) -> int:
         runs.append(_launch(r, args))
     load1 = os.getloadavg()
     base = runs[0]["s_per_step"] * ranks[0]
+    ser = runs[0].get("serial_stepper")
     out = {
         "bench": "fdem_parallel",
         "mesh": str(args.mesh),
@@ -234,6 +265,10 @@ def run_ranks(args) -> int:
         "imbalance": {str(r["ranks"]): r["partition"]["imbalance"] for r in runs},
         "target_speedup_2_ge_1.8": (runs[-1]["ranks"] == 2 and ranks[0] == 1
                                     and base / runs[-1]["s_per_step"] >= 1.8),
+        # against the serial Stepper, timed in the 1-rank launch right after it
+        "serial_s_per_step": ser and ser["s_per_step"],
+        "speedup_vs_serial_stepper": ser and {str(r["ranks"]): ser["s_per_step"]
+                                              / r["s_per_step"] for r in runs},
         "load_average_before_after": [round(load0[0], 2), round(load1[0], 2)],
         "runs": runs,
         "machine": machine_info(),
