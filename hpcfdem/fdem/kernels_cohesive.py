@@ -210,13 +210,42 @@ def take_flagged(viol, q, pairs):
 
 
 @njit(cache=True)
+def merge_sorted(buf, n, add):
+    """Insert the ascending ids ``add`` (none of them in buf[:n]) into the ascending list
+    buf[:n], in place, merging from the back: O(n + m), no allocation.
+
+    Parameters
+    ----------
+    buf : (≥ n + m,) int64 buffer; buf[:n] ascending
+    n : the current length
+    add : (m,) int64 ascending ids, none already in buf[:n]
+
+    Returns
+    -------
+    n + m (buf[:n + m] ascending)
+    """
+    m = add.shape[0]
+    i = n - 1
+    w = n + m - 1
+    for j in range(m - 1, -1, -1):
+        d = add[j]
+        while i >= 0 and buf[i] > d:
+            buf[w] = buf[i]
+            w -= 1
+            i -= 1
+        buf[w] = d
+        w -= 1
+    return n + m
+
+
+@njit(cache=True)
 def merge_active(active, n_active, ids, lim):
     """Add the interfaces ``ids`` to the ascending active list active[:n_active], in
     place; their lim set to −1.
 
-    A merge from the back into the same buffer, O(a + m), no allocation (rescanning lim
-    with ``flatnonzero`` took 39 µs per call on sphere_5120, numpy's unique + insert
-    25 µs, and both allocate the whole list).
+    A merge from the back into the same buffer (:func:`merge_sorted`), O(a + m); only the
+    m new ids are copied (rescanning lim with ``flatnonzero`` took 39 µs per call on
+    sphere_5120, numpy's unique + insert 25 µs, and both allocate the whole list).
 
     Parameters
     ----------
@@ -229,21 +258,12 @@ def merge_active(active, n_active, ids, lim):
     -------
     the new length (active[:length] ascending)
     """
-    nnew = 0
+    new = np.empty(ids.shape[0], np.int64)
+    m = 0
     for j in range(ids.shape[0]):
-        if lim[ids[j]] >= 0.0:
-            nnew += 1
-    i = n_active - 1
-    w = n_active + nnew - 1
-    for j in range(ids.shape[0] - 1, -1, -1):
         d = ids[j]
-        if lim[d] < 0.0:
-            continue
-        while i >= 0 and active[i] > d:
-            active[w] = active[i]
-            w -= 1
-            i -= 1
-        active[w] = d
-        w -= 1
-        lim[d] = -1.0
-    return n_active + nnew
+        if lim[d] >= 0.0:
+            new[m] = d
+            m += 1
+            lim[d] = -1.0
+    return merge_sorted(active, n_active, new[:m])

@@ -51,6 +51,7 @@ from .kernels_cohesive import (
     interface_forces,
     linear_pair_forces,
     merge_active,
+    merge_sorted,
     take_flagged,
 )
 from .kernels_gather import interface_forces_blocks, pair_list_forces_slots
@@ -79,6 +80,36 @@ def prepare_mesh(scene: Scene, mesh=None) -> TetMesh:
     if g.morton:
         tm = reorder_tets(tm, morton_order(tm))
     return tm
+
+
+class _ActiveSubset:
+    """The active interfaces among one ascending interface list (a rank's interior or
+    halo slots), kept up to date as interfaces are activated. Rebuilt from lim after
+    every activation instead, the subset of the 40 600 interior slots of a 2-rank
+    sphere_5120 took 68 µs per rebuild, and rank 0 rebuilt 1.5 subsets per step in the
+    early crush (steps 20–320): 0.10 ms of its step."""
+
+    def __init__(self, ids: np.ndarray, lim: np.ndarray):
+        self.ids = ids
+        act = ids[lim[ids] < 0.0]
+        self._buf = np.empty(max(2 * act.size, 64), np.int64)
+        self._buf[: act.size] = act
+        self.active = self._buf[: act.size]
+
+    def add(self, new: np.ndarray) -> None:
+        """Take the newly active ids ``new`` (ascending, not active before) that are in
+        the list."""
+        if new.size == 0 or self.ids.size == 0:
+            return
+        pos = np.minimum(np.searchsorted(self.ids, new), self.ids.size - 1)
+        mine = new[self.ids[pos] == new]
+        if mine.size:
+            n = self.active.size
+            if n + mine.size > self._buf.size:
+                buf = np.empty(2 * (n + mine.size), np.int64)
+                buf[:n] = self.active
+                self._buf = buf
+            self.active = self._buf[: merge_sorted(self._buf, n, mine)]
 
 
 class PairTable:
@@ -118,19 +149,21 @@ class PairTable:
     def activate(self, ids: np.ndarray) -> None:
         """Move interfaces ``ids`` (ascending, unique) to the full law for good."""
         if ids.size:
-            n = merge_active(self._active_buf, self.active.size, np.asarray(ids, np.int64),
-                             self.lim)
+            ids = np.asarray(ids, np.int64)
+            new = ids[self.lim[ids] >= 0.0] if self._active_in else ids[:0]
+            n = merge_active(self._active_buf, self.active.size, ids, self.lim)
             self.active = self._active_buf[:n]
-            self._active_in.clear()
+            for sub in self._active_in.values():
+                sub.add(new)
 
     def active_in(self, ids: np.ndarray) -> np.ndarray:
-        """The active interfaces among the ascending list ``ids`` (cached per list)."""
-        key = id(ids)
-        hit = self._active_in.get(key)
-        if hit is None or hit[0] is not ids:
-            hit = (ids, ids[self.lim[ids] < 0.0])
-            self._active_in[key] = hit
-        return hit[1]
+        """The active interfaces among the ascending list ``ids`` (kept per list: a view
+        that the next activation replaces)."""
+        sub = self._active_in.get(id(ids))
+        if sub is None or sub.ids is not ids:
+            sub = _ActiveSubset(ids, self.lim)
+            self._active_in[id(ids)] = sub
+        return sub.active
 
     def handed_over(self) -> tuple[np.ndarray, np.ndarray]:
         """(interfaces flagged by the linear kernel, their flagged pairs 3 i + k, sorted);
@@ -147,7 +180,8 @@ class PairTable:
         """Bytes held by the table's arrays."""
         return int(self.ia.nbytes + self.ib.nbytes + self.wk.nbytes + self.lim.nbytes
                    + self.viol.nbytes + self._active_buf.nbytes + self._flag_q.nbytes
-                   + self._flag_pairs.nbytes)
+                   + self._flag_pairs.nbytes
+                   + sum(sub._buf.nbytes for sub in self._active_in.values()))
 
 
 def _first_mode_omega(material, length: float) -> float:

@@ -115,3 +115,28 @@ def test_pair_table_hands_over_more_flags_than_its_first_buffers(repo_root):
     pt.activate(q)
     np.testing.assert_array_equal(pt.active, ids)
     assert np.all(pt.lim[ids] == -1.0) and not pt.viol.any()
+
+
+def test_active_in_follows_activation_without_rebuilding(repo_root):
+    from hpcfdem.fdem.scene import load_scene
+    from hpcfdem.fdem.solver import PairTable, build_stepper
+
+    st = build_stepper(load_scene(None, []), repo_root / "data/bench/sphere_320.msh")
+    st.step()
+    pt = PairTable(st.state, st.scene.cohesive)
+    n = st.state.n_interfaces
+    rng = np.random.default_rng(5)
+    lists = [np.sort(rng.choice(n, n // 3, replace=False)), np.arange(0, n, 7),
+             np.zeros(0, np.int64)]
+    subs = [pt.active_in(ids) for ids in lists]
+    assert all(a.size == 0 for a in subs)
+    kept = {id(ids): pt._active_in[id(ids)] for ids in lists}
+    for _ in range(40):
+        new = np.unique(rng.choice(n, rng.integers(1, 40)))
+        if rng.random() < 0.3:  # some already active: skipped
+            new = np.union1d(new, pt.active[: 5])
+        pt.activate(new)
+        for ids in lists:
+            np.testing.assert_array_equal(pt.active_in(ids), ids[pt.lim[ids] < 0.0])
+            assert pt._active_in[id(ids)] is kept[id(ids)]  # updated, not rebuilt
+    np.testing.assert_array_equal(pt.active, np.flatnonzero(pt.lim < 0.0))
