@@ -249,7 +249,7 @@ class ParallelStepper(Stepper):
             self._ghost_rows.append(np.arange(pl.n_owned + g0, pl.n_owned + g1, dtype=np.int64))
             gr = np.zeros((g1 - g0, 3))
             gs = np.zeros((pl.send_nodes[pi].shape[0], 3))
-            fr = np.zeros((pl.recv_force_slots[pi].shape[0], 3, 4))  # F rows, as they lie
+            fr = np.zeros((pl.recv_force_slots[pi].shape[0], 3, 4))  # in recv_force_slots order
             fs = np.zeros((pl.send_force_slots[pi].shape[0], 3, 4))
             self._gx_recv.append(gr)
             self._gx_send.append(gs)
