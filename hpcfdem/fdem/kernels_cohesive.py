@@ -205,30 +205,44 @@ def take_flagged(viol, q, pairs):
                         if (b >> k) & 1:
                             pairs[npairs] = 3 * i + k
                             npairs += 1
-    viol[:] = 0
+    for j in range(nq):  # only the flagged bytes: the scan read the rest as zero words
+        viol[q[j]] = 0
     return nq, npairs
 
 
+_EVERY = np.zeros(0, np.bool_)  # merge_new's "no membership filter"
+
+
 @njit(cache=True)
-def merge_sorted(buf, n, add):
-    """Insert the ascending ids ``add`` (none of them in buf[:n]) into the ascending list
-    buf[:n], in place, merging from the back: O(n + m), no allocation.
+def merge_new(buf, n, ids, lim, member):
+    """Insert into the ascending list buf[:n], in place, the ids d of ``ids`` that are not
+    active yet (lim[d] ≥ 0) and, unless ``member`` is empty, belong to the list
+    (member[d]); lim is left as it is. A merge from the back: O(n + m), no allocation.
 
     Parameters
     ----------
     buf : (≥ n + m,) int64 buffer; buf[:n] ascending
     n : the current length
-    add : (m,) int64 ascending ids, none already in buf[:n]
+    ids : (m,) int64 ascending, unique interface ids
+    lim : (i,) linear-range limits [m²], −1 marks an active interface
+    member : (i,) bool, the interfaces of the list, or (0,) for every interface
 
     Returns
     -------
-    n + m (buf[:n + m] ascending)
+    the new length (buf[:length] ascending)
     """
-    m = add.shape[0]
+    every = member.shape[0] == 0
+    m = 0
+    for j in range(ids.shape[0]):
+        d = ids[j]
+        if lim[d] >= 0.0 and (every or member[d]):
+            m += 1
     i = n - 1
     w = n + m - 1
-    for j in range(m - 1, -1, -1):
-        d = add[j]
+    for j in range(ids.shape[0] - 1, -1, -1):
+        d = ids[j]
+        if lim[d] < 0.0 or not (every or member[d]):
+            continue
         while i >= 0 and buf[i] > d:
             buf[w] = buf[i]
             w -= 1
@@ -243,9 +257,9 @@ def merge_active(active, n_active, ids, lim):
     """Add the interfaces ``ids`` to the ascending active list active[:n_active], in
     place; their lim set to −1.
 
-    A merge from the back into the same buffer (:func:`merge_sorted`), O(a + m); only the
-    m new ids are copied (rescanning lim with ``flatnonzero`` took 39 µs per call on
-    sphere_5120, numpy's unique + insert 25 µs, and both allocate the whole list).
+    :func:`merge_new` into the same buffer, O(a + m), no allocation (rescanning lim with
+    ``flatnonzero`` took 39 µs per call on sphere_5120, numpy's unique + insert 25 µs, and
+    both allocate the whole list).
 
     Parameters
     ----------
@@ -258,12 +272,7 @@ def merge_active(active, n_active, ids, lim):
     -------
     the new length (active[:length] ascending)
     """
-    new = np.empty(ids.shape[0], np.int64)
-    m = 0
+    n = merge_new(active, n_active, ids, lim, _EVERY)
     for j in range(ids.shape[0]):
-        d = ids[j]
-        if lim[d] >= 0.0:
-            new[m] = d
-            m += 1
-            lim[d] = -1.0
-    return merge_sorted(active, n_active, new[:m])
+        lim[ids[j]] = -1.0
+    return n

@@ -51,7 +51,7 @@ from .kernels_cohesive import (
     interface_forces,
     linear_pair_forces,
     merge_active,
-    merge_sorted,
+    merge_new,
     take_flagged,
 )
 from .kernels_gather import interface_forces_blocks, pair_list_forces_slots
@@ -87,29 +87,19 @@ class _ActiveSubset:
     halo slots), kept up to date as interfaces are activated. Rebuilt from lim after
     every activation instead, the subset of the 40 600 interior slots of a 2-rank
     sphere_5120 took 68 µs per rebuild, and rank 0 rebuilt 1.5 subsets per step in the
-    early crush (steps 20–320): 0.10 ms of its step."""
+    early crush (steps 20–320): 0.10 ms of its step.
+
+    ids : the list; member : (i,) bool, its interfaces; buf : (len(ids),) int64, the
+    subset's room (it never holds more than the list); active : the view buf[:a]."""
 
     def __init__(self, ids: np.ndarray, lim: np.ndarray):
         self.ids = ids
+        self.member = np.zeros(lim.size, bool)
+        self.member[ids] = True
         act = ids[lim[ids] < 0.0]
-        self._buf = np.empty(max(2 * act.size, 64), np.int64)
-        self._buf[: act.size] = act
-        self.active = self._buf[: act.size]
-
-    def add(self, new: np.ndarray) -> None:
-        """Take the newly active ids ``new`` (ascending, not active before) that are in
-        the list."""
-        if new.size == 0 or self.ids.size == 0:
-            return
-        pos = np.minimum(np.searchsorted(self.ids, new), self.ids.size - 1)
-        mine = new[self.ids[pos] == new]
-        if mine.size:
-            n = self.active.size
-            if n + mine.size > self._buf.size:
-                buf = np.empty(2 * (n + mine.size), np.int64)
-                buf[:n] = self.active
-                self._buf = buf
-            self.active = self._buf[: merge_sorted(self._buf, n, mine)]
+        self.buf = np.empty(ids.size, np.int64)
+        self.buf[: act.size] = act
+        self.active = self.buf[: act.size]
 
 
 class PairTable:
@@ -149,12 +139,11 @@ class PairTable:
     def activate(self, ids: np.ndarray) -> None:
         """Move interfaces ``ids`` (ascending, unique) to the full law for good."""
         if ids.size:
-            ids = np.asarray(ids, np.int64)
-            new = ids[self.lim[ids] >= 0.0] if self._active_in else ids[:0]
+            for sub in self._active_in.values():  # before merge_active marks them active
+                sub.active = sub.buf[: merge_new(sub.buf, sub.active.size, ids, self.lim,
+                                                 sub.member)]
             n = merge_active(self._active_buf, self.active.size, ids, self.lim)
             self.active = self._active_buf[:n]
-            for sub in self._active_in.values():
-                sub.add(new)
 
     def active_in(self, ids: np.ndarray) -> np.ndarray:
         """The active interfaces among the ascending list ``ids`` (kept per list: a view
@@ -181,7 +170,8 @@ class PairTable:
         return int(self.ia.nbytes + self.ib.nbytes + self.wk.nbytes + self.lim.nbytes
                    + self.viol.nbytes + self._active_buf.nbytes + self._flag_q.nbytes
                    + self._flag_pairs.nbytes
-                   + sum(sub._buf.nbytes for sub in self._active_in.values()))
+                   + sum(sub.buf.nbytes + sub.member.nbytes
+                         for sub in self._active_in.values()))
 
 
 def _first_mode_omega(material, length: float) -> float:
