@@ -87,7 +87,7 @@ def run_bench(args) -> int:
         dm, sl, ff = s.dmg.copy(), s.slip.copy(), np.zeros(s.x.shape, order="F")
         return lambda: kernel(s.x, s.iface, active, s.area, s.stiff, s.frame_cs, c.sigma_n,
                               c.tau_1, c.tau_2, c.gc, c.friction, dm, sl, frow, no_f, no_d,
-                              ff)
+                              ff, 1.0)
 
     def rows_leapfrog():
         leapfrog(xr, vr, fr, inv_r, dt, 0.0)  # the reference kernel on C-ordered rows
@@ -133,7 +133,7 @@ def run_bench(args) -> int:
             # every branch: not the earlier code)
             "before_full_law_rows": lambda: interface_forces_slots(
                 xr, iface_r, s.ids, s.area, s.stiff, s.frame_cs, c.sigma_n, c.tau_1, c.tau_2,
-                c.gc, c.friction, dmg, slip, frow, no_f, no_d, fr),
+                c.gc, c.friction, dmg, slip, frow, no_f, no_d, fr, 1.0),
             "after_split_phase": st.interface_phase,
         },
         "full_law": {

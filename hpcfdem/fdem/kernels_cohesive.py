@@ -84,7 +84,7 @@ def interface_forces(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2, 
     frow = np.full(iface.shape[0], -1, np.int32)
     return interface_forces_blocks(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2,
                                    gc, mu_f, dmg, slip, frow, np.zeros((1, 3, 4)),
-                                   np.zeros((1, 6), np.bool_), f)
+                                   np.zeros((1, 6), np.bool_), f, 1.0)
 
 
 @njit(cache=True, fastmath=True)

@@ -39,11 +39,10 @@ Public
 ------
 interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1, tau_2, gc,
                        mu_f, dmg, slip, F)            per-interface forces of ``slots``
-gather_interface_forces(F, ptr, slot, k, sign, f, nodes)   f[n] += Σ sign·F[slot, k]
 add_rows(f, src, rows)                                f[rows] += src[rows]
 pack_rows / unpack_rows, pack_slots / unpack_slots     message buffers of ghosts and forces
 zero_rows(f, rows), add_mapped(f, src, dst, src_rows)  row helpers of the contact exchange
-linear_pair_forces_slots, pair_list_forces_slots, set_category,
+linear_pair_forces_slots, pair_list_forces_slots,
 gather_forces_by_category, compact_gather    the split interface phase on slots (issue 10)
 interface_forces_blocks(...)                 the step's full law: ``interface_forces_slots``
                                              in blocks of LAW_BLOCK interfaces (gather into
@@ -72,21 +71,23 @@ from .cohesive_pair import (
 
 
 @njit(cache=True, inline="always")
-def _deliver_nothing(F, direct, frow, i, k):
-    """Pair k of slot i carries no force: its entry of F = 0 where a node gathers it."""
+def _deliver_nothing(F, direct, frow, i, k, cat):
+    """Pair k of slot i carries no force: its entry of F = 0, of category ``cat``, where a
+    node gathers it."""
     r = frow[i]
     if r >= 0 and not (direct[i, k] and direct[i, 3 + k]):
         F[r, k, 0] = 0.0
         F[r, k, 1] = 0.0
         F[r, k, 2] = 0.0
+        F[r, k, 3] = cat
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def _deliver(f, F, direct, frow, i, k, na, nb, wx, wy, wz):
+def _deliver(f, F, direct, frow, i, k, na, nb, wx, wy, wz, cat):
     """Force (wx, wy, wz) on side A's node na of pair k of slot i, its opposite on nb:
     straight into f where the whole slot is direct (``frow[i] < 0``, the common case: no
     per-pair test) or the node is direct (the serial scatter), into row frow[i] of F
-    otherwise."""
+    otherwise, with the entry's category ``cat`` (see "the split interface phase")."""
     r = frow[i]
     if r < 0:
         add_pair_force(f, na, nb, wx, wy, wz)
@@ -105,6 +106,7 @@ def _deliver(f, F, direct, frow, i, k, na, nb, wx, wy, wz):
             F[r, k, 0] = wx
             F[r, k, 1] = wy
             F[r, k, 2] = wz
+            F[r, k, 3] = cat
 
 
 @njit(cache=True, inline="always")
@@ -117,7 +119,7 @@ def _law_constants(sig_n, tau_1, tau_2):
 
 @njit(cache=True, fastmath=True)
 def interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1, tau_2, gc,
-                           mu_f, dmg, slip, frow, F, direct, f):
+                           mu_f, dmg, slip, frow, F, direct, f, cat):
     """Cohesive forces of the interfaces in ``slots``: scattered into f for the nodes flagged
     ``direct``, kept in F for the others; damage and slip updated in place.
 
@@ -135,14 +137,15 @@ def interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1,
     frow : (q,) int32, the row of F that holds the slot's entries, or −1 where every node
         of the slot is direct (plain scatter; the serial step passes all −1, and then F
         and direct are never read: (1, 3, c) / (1, 6) will do)
-    F : (r, 3, c) output, one row per slot that has a gathered node (a rank's boundary
+    F : (r, 3, 4) output, one row per slot that has a gathered node (a rank's boundary
         slots: a few thousand rows, which stay in cache, where one row per slot took
-        4 MB): F[frow[slot], k, :3] force on side A's node k [N] (side B: −F), written
-        unless both nodes of pair k are direct
+        4 MB): F[frow[slot], k, :3] force on side A's node k [N] (side B: −F) and
+        F[frow[slot], k, 3] its category, written unless both nodes of pair k are direct
     direct : (q, 6) bool, node column c of the slot takes its force straight into f (all of
         that node's interfaces are in one ascending list computed here; see
         :func:`hpcfdem.parallel.domain.direct_scatter_mask`)
     f : (n, 3) nodal forces, accumulated for direct nodes [N]
+    cat : category of the entries written into F (1.0: active interfaces)
 
     Returns
     -------
@@ -173,7 +176,7 @@ def interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1,
                 dy = x[nb, 1] - x[na, 1]
                 dz = x[nb, 2] - x[na, 2]
                 e_el += 0.5 * wk * (dx * dx + dy * dy + dz * dz)
-                _deliver(f, F, direct, frow, i, k, na, nb, wk * dx, wk * dy, wk * dz)
+                _deliver(f, F, direct, frow, i, k, na, nb, wk * dx, wk * dy, wk * dz, cat)
             continue
         nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z = shear_frame(x, a0, a1, a2, b0, b1, b2)
         for k in range(3):
@@ -187,44 +190,10 @@ def interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1,
             d_fric += dfc
             n_new_failed += nf
             if carries:
-                _deliver(f, F, direct, frow, i, k, na, nb, w * tx, w * ty, w * tz)
+                _deliver(f, F, direct, frow, i, k, na, nb, w * tx, w * ty, w * tz, cat)
             else:
-                _deliver_nothing(F, direct, frow, i, k)
+                _deliver_nothing(F, direct, frow, i, k, cat)
     return e_el, d_frac, d_fric, n_new_failed
-
-
-@njit(cache=True)
-def gather_interface_forces(F, ptr, slot, k, sign, f, nodes):
-    """Add the interface forces of the owned nodes ``nodes``: f[n] += Σ sign·F[slot, k].
-
-    Parameters
-    ----------
-    F : (q, 3, 3) per-interface forces [N] (see :func:`interface_forces_slots`)
-    ptr : (n_owned + 1,) CSR row pointers over owned nodes
-    slot, k : (e,) int entries: slot of the interface and node pair index (0..2)
-    sign : (e,) +1.0 (node on side A) or −1.0 (side B)
-    f : (n, 3) nodal forces, rows ``nodes`` accumulated in entry order [N]
-    nodes : (m,) int owned nodes to gather (all of them, or a subset: the nodes whose
-        entries are all available yet)
-
-    No fastmath: the accumulation order per node (ascending global interface id) is what
-    makes the parallel sum equal the serial one bit for bit.
-    """
-    for q in range(nodes.shape[0]):
-        n = nodes[q]
-        fx = f[n, 0]
-        fy = f[n, 1]
-        fz = f[n, 2]
-        for e in range(ptr[n], ptr[n + 1]):
-            s = slot[e]
-            j = k[e]
-            g = sign[e]
-            fx += g * F[s, j, 0]
-            fy += g * F[s, j, 1]
-            fz += g * F[s, j, 2]
-        f[n, 0] = fx
-        f[n, 1] = fy
-        f[n, 2] = fz
 
 
 @njit(cache=True)
@@ -302,19 +271,10 @@ def add_mapped(f, src, dst_rows, src_rows):
 # ---- the split interface phase on slots (issue 10) ------------------------------------
 # The serial step sums the interface forces of a node category by category: linear pairs
 # (0), then active interfaces (1), then pairs handed over to the full law in this step (2),
-# each in ascending interface order. The kernels below deliver with the category in
-# F[slot, k, 3], and the gather adds a node's entries category by category, so a node's
-# sum has that order on every number of ranks (2 ranks equal 1 rank bit for bit).
-
-
-@njit(cache=True, inline="always")
-def _deliver_cat(f, F, direct, frow, i, k, na, nb, wx, wy, wz, cat):
-    """:func:`_deliver` with the category of the entry stored in F[frow[i], k, 3] (where F
-    is written: a pair whose two nodes are direct touches F not at all)."""
-    _deliver(f, F, direct, frow, i, k, na, nb, wx, wy, wz)
-    r = frow[i]
-    if r >= 0 and not (direct[i, k] and direct[i, 3 + k]):
-        F[r, k, 3] = cat
+# each in ascending interface order. Every kernel delivers with the category in
+# F[frow[slot], k, 3] (the full law's kernels take it as an argument), and the gather
+# adds a node's entries category by category, so a node's sum has that order on every
+# number of ranks (2 ranks equal 1 rank bit for bit).
 
 
 @njit(cache=True, fastmath=True)
@@ -329,7 +289,7 @@ def _pressed_pairs_slots(x, ia, ib, i, bits, w, K, sig_n, tau_min2, frow, F, dir
         if (bits >> k) & 1:
             a, b, dx, dy, dz = pair_opening_cm(x.T, ia, ib, i, k)
             e += 0.5 * w * (dx * dx + dy * dy + dz * dz)
-            _deliver_cat(f, F, direct, frow, i, k, a, b, w * dx, w * dy, w * dz, 0.0)
+            _deliver(f, F, direct, frow, i, k, a, b, w * dx, w * dy, w * dz, 0.0)
     return e
 
 
@@ -363,7 +323,7 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, 
             continue
         w = wk[i]
         # the flag read once per slot, before the stores into f: read per pair inside
-        # _deliver_cat it is reloaded after every store (f may alias it for LLVM); this
+        # _deliver it is reloaded after every store (f may alias it for LLVM); this
         # kernel on the 82 157 slots of sphere_5120 on 1 rank: 11.2 ms that way, 2.8 ms
         # hoisted (measured in one process)
         plain = frow[i] < 0
@@ -380,7 +340,7 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, 
                 if plain:
                     add_pair_force_cm(ft, a, b, w * dx, w * dy, w * dz)
                 else:
-                    _deliver_cat(f, F, direct, frow, i, k, a, b, w * dx, w * dy, w * dz,
+                    _deliver(f, F, direct, frow, i, k, a, b, w * dx, w * dy, w * dz,
                                  0.0)
             else:
                 bits |= 1 << k
@@ -433,24 +393,10 @@ def pair_list_forces_slots(x, iface, pairs, area, stiff, sig_n, tau_1, tau_2, gc
         d_fric += dfc
         n_new_failed += nf
         if carries:
-            _deliver_cat(f, F, direct, frow, i, k, na, nb, w * tx, w * ty, w * tz, 2.0)
+            _deliver(f, F, direct, frow, i, k, na, nb, w * tx, w * ty, w * tz, 2.0)
         else:
-            _deliver_nothing(F, direct, frow, i, k)
-            r = frow[i]
-            if r >= 0 and not (direct[i, k] and direct[i, 3 + k]):
-                F[r, k, 3] = 2.0
+            _deliver_nothing(F, direct, frow, i, k, 2.0)
     return e_el, d_frac, d_fric, n_new_failed
-
-
-@njit(cache=True)
-def set_category(F, frow, slots, cat):
-    """F[frow[slots], :, 3] = cat: the category of every entry of the slots ``slots`` that
-    have a row in F (frow ≥ 0; the other slots deliver straight into f)."""
-    for q in range(slots.shape[0]):
-        r = frow[slots[q]]
-        if r >= 0:
-            for k in range(3):
-                F[r, k, 3] = cat
 
 
 @njit(cache=True)
@@ -660,7 +606,7 @@ def _law_block(nq, buf, inv_sn, inv_t1, inv_t2, gc, mu_f, sig_n, smin2, tau_min2
 
 
 @njit(cache=True)
-def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, frow, F, direct, f):
+def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, frow, F, direct, f, cat):
     """Deliver the forces of a computed block in slot order (the serial scatter order),
     store damage and slip; returns the block's (elastic energy, fracture, friction
     dissipation [J], failed pairs) summed in that order."""
@@ -682,9 +628,9 @@ def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, frow, F, direct, f):
             if plain and buf[o + (_OUT_CAR + k) * B + c] != 0.0:
                 add_pair_force(f, na, nb, fx, fy, fz)
             elif buf[o + (_OUT_CAR + k) * B + c] != 0.0:
-                _deliver(f, F, direct, frow, i, k, na, nb, fx, fy, fz)
+                _deliver(f, F, direct, frow, i, k, na, nb, fx, fy, fz, cat)
             else:
-                _deliver_nothing(F, direct, frow, i, k)
+                _deliver_nothing(F, direct, frow, i, k, cat)
             dmg[i, k] = buf[o + (_OUT_DMG + k) * B + c]
             slip[i, k, 0] = buf[o + (_OUT_SLIP + 2 * k) * B + c]
             slip[i, k, 1] = buf[o + (_OUT_SLIP + 2 * k + 1) * B + c]
@@ -697,7 +643,7 @@ def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, frow, F, direct, f):
 
 @njit(cache=True)
 def interface_forces_blocks(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1, tau_2, gc,
-                            mu_f, dmg, slip, frow, F, direct, f):
+                            mu_f, dmg, slip, frow, F, direct, f, cat):
     """:func:`interface_forces_slots` in blocks of LAW_BLOCK interfaces: gather each
     block's inputs into a dense buffer, run the branch-free law over it (vectorised),
     deliver in slot order. The same arguments and returns; the same forces, damage and
@@ -713,7 +659,8 @@ def interface_forces_blocks(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1
         nq = min(LAW_BLOCK, m - q0)
         _gather_block(x, iface, slots, q0, nq, area, stiff, dmg, slip, buf)
         _law_block(np.uint64(nq), buf, inv_sn, inv_t1, inv_t2, gc, mu_f, sig_n, smin2, tau_min2)
-        e, fr, fc, nf = _scatter_block(iface, slots, q0, nq, buf, dmg, slip, frow, F, direct, f)
+        e, fr, fc, nf = _scatter_block(iface, slots, q0, nq, buf, dmg, slip, frow, F, direct, f,
+                                       cat)
         e_el += e
         d_frac += fr
         d_fric += fc

@@ -305,7 +305,7 @@ class Stepper:
                self._no_F, self._no_direct, s.f)
         if pt.active.size:
             e2, dfr, dfc, newf = interface_forces_blocks(s.x, s.iface, pt.active, s.area,
-                                                        s.stiff, s.frame_cs, *law)
+                                                        s.stiff, s.frame_cs, *law, 1.0)
             e += e2
         if nv:
             flagged, pairs = pt.handed_over()

@@ -93,7 +93,6 @@ from ..fdem.kernels_gather import (
     pack_rows,
     pack_slots,
     pair_list_forces_slots,
-    set_category,
     unpack_rows,
     unpack_slots,
     zero_rows,
@@ -229,12 +228,10 @@ class ParallelStepper(Stepper):
         ent_node = np.repeat(np.arange(pl.n_owned), np.diff(pl.gather_ptr))
         waits = np.zeros(pl.n_owned, bool)
         waits[ent_node[recv[pl.gather_slot]]] = True
-        self._gather_early = gathered[~waits[gathered]]
-        self._gather_late = gathered[waits[gathered]]
         self._gather_lists = [
             (nodes,) + compact_gather(pl.gather_ptr, pl.gather_slot, pl.gather_k,
                                       pl.gather_sign, self._frow, nodes)
-            for nodes in (self._gather_early, self._gather_late)]
+            for nodes in (gathered[~waits[gathered]], gathered[waits[gathered]])]
 
     # ---- messages -----------------------------------------------------------------
     def _setup_halo(self) -> None:
@@ -326,8 +323,7 @@ class ParallelStepper(Stepper):
         act = pt.active_in(slots)
         if act.size:
             e2, dfr, dfc, newf = interface_forces_blocks(s.x, s.iface, act, s.area, s.stiff,
-                                                        s.frame_cs, *law)
-            set_category(F, frow, act, 1.0)
+                                                        s.frame_cs, *law, 1.0)
             e += e2
         if nv:
             flagged, pairs = pt.handed_over()

@@ -46,7 +46,7 @@ def _run(kernel, scene, s, ids):
     frow = np.full(s.n_interfaces, -1, np.int32)  # every slot plain
     out = kernel(s.x, s.iface, ids, s.area, s.stiff, s.frame_cs, c.sigma_n, c.tau_1, c.tau_2,
                  c.gc, c.friction, dmg, slip, frow, np.zeros((1, 3, 4)),
-                 np.zeros((1, 6), bool), f)
+                 np.zeros((1, 6), bool), f, 1.0)
     return out, dmg, slip, f
 
 

@@ -13,7 +13,6 @@ from hpcfdem.fdem.kernels_cohesive import interface_forces
 from hpcfdem.fdem.kernels_gather import (
     compact_gather,
     gather_forces_by_category,
-    gather_interface_forces,
     interface_forces_blocks,
 )
 from hpcfdem.fdem.scene import Scene
@@ -89,8 +88,8 @@ def test_one_force_evaluation_rank_by_rank_is_bitwise_serial(grain, nranks):
     assert all(direct_scatter_mask(d.plan)[1].size > 0 for d in doms)
 
     def forces(doms, scatter):
-        F = [np.zeros((d.state.n_interfaces, 3, 3)) for d in doms]
-        gathered = []
+        F = [np.zeros((d.state.n_interfaces, 3, 4)) for d in doms]
+        gathered, frows = [], []
         dmg_g, slip_g = np.zeros_like(gs.dmg), np.zeros_like(gs.slip)
         for d, Fd in zip(doms, F, strict=True):
             s = d.state
@@ -101,13 +100,18 @@ def test_one_force_evaluation_rank_by_rank_is_bitwise_serial(grain, nranks):
                 direct, g = np.zeros((s.n_interfaces, 6), bool), np.arange(d.n_owned)
             gathered.append(g)
             # slots whose 6 nodes all scatter take the plain path (no row in F); F has a
-            # row per slot here, so that row = slot for the others
-            frow = np.where(direct.all(axis=1), -1, np.arange(s.n_interfaces)).astype(np.int32)
+            # row per slot here, so that row = slot for the others and the received ones
+            recv = np.zeros(s.n_interfaces, bool)
+            for r in d.plan.recv_force_slots:
+                recv[r] = True
+            frow = np.where(direct.all(axis=1) & ~recv, -1,
+                            np.arange(s.n_interfaces)).astype(np.int32)
+            frows.append(frow)
             dmg, slip = s.dmg.copy(), s.slip.copy()
             interface_forces_blocks(s.x, s.iface, d.plan.interior_slots, s.area, s.stiff,
-                                    s.frame_cs, *args, dmg, slip, frow, Fd, direct, s.f)
+                                    s.frame_cs, *args, dmg, slip, frow, Fd, direct, s.f, 1.0)
             interface_forces_blocks(s.x, s.iface, d.plan.halo_slots, s.area, s.stiff,
-                                    s.frame_cs, *args, dmg, slip, frow, Fd, direct, s.f)
+                                    s.frame_cs, *args, dmg, slip, frow, Fd, direct, s.f, 1.0)
             cs = d.plan.compute_slots
             dmg_g[s.ids[cs]] = dmg[cs]
             slip_g[s.ids[cs]] = slip[cs]
@@ -118,10 +122,12 @@ def test_one_force_evaluation_rank_by_rank_is_bitwise_serial(grain, nranks):
                 qi = int(np.flatnonzero(other.plan.neighbours == d.rank)[0])
                 F[q][other.plan.recv_force_slots[qi]] = Fd[d.plan.send_force_slots[pi]]
         out = np.zeros_like(gs.x)
-        for d, Fd, g in zip(doms, F, gathered, strict=True):
+        for d, Fd, g, frow in zip(doms, F, gathered, frows, strict=True):
             s, p = d.state, d.plan
-            gather_interface_forces(Fd, p.gather_ptr, p.gather_slot, p.gather_k,
-                                    p.gather_sign, s.f, g)
+            # the step's gather (one category here: the entries in plan order)
+            gather_forces_by_category(Fd, *compact_gather(p.gather_ptr, p.gather_slot,
+                                                          p.gather_k, p.gather_sign, frow, g),
+                                      s.f, g)
             out[d.owned_nodes] = s.f[: d.n_owned]
             s.f[:] = 0.0
         return out, dmg_g, slip_g
