@@ -234,6 +234,7 @@ class Stepper:
         self._frow: np.ndarray | None = None
         self._no_F = np.zeros((1, 3, 4))
         self._no_direct = np.zeros((1, 6), bool)
+        self._law: tuple | None = None  # the full law's arguments (_law_args)
         if not state.shared and not np.array_equal(state.tets[:, 1:2] - state.tets[:, :1],
                                                     np.full((state.n_tets, 1), state.n_tets)):
             raise SimulationError("split state: tets must be numbered vertex-major "
@@ -283,6 +284,47 @@ class Stepper:
     def reset_interfaces(self) -> None:
         """Rebuild the interface table from the current damage (after editing state.dmg)."""
         self._pairs = None
+        self._law = None
+
+    def _delivery(self) -> tuple:
+        """(frow, F, direct) of the slot kernels: in a serial step every force goes straight
+        into f (no slot has a row in F; F and direct are never read)."""
+        if self._frow is None:
+            self._frow = np.full(self.state.n_interfaces, -1, np.int32)
+        return self._frow, self._no_F, self._no_direct
+
+    def _law_args(self) -> tuple:
+        """The arguments the full law's kernels share after the geometry, built once."""
+        if self._law is None:
+            s = self.state
+            c = self.scene.cohesive
+            self._law = (c.sigma_n, c.tau_1, c.tau_2, c.gc, c.friction, s.dmg, s.slip,
+                         *self._delivery(), s.f)
+        return self._law
+
+    def _full_law_phase(self, pt: PairTable, active: np.ndarray, nv: int, e: float):
+        """After a linear kernel (energy e, nv interfaces flagged): the full law on the
+        active interfaces ``active``, then on the pairs handed over in this step, which
+        become active. Returns (elastic energy, fracture and friction dissipation [J],
+        pairs that reached D = 1); shared by the serial and the decomposed step."""
+        s = self.state
+        law = self._law_args()
+        dfr = dfc = 0.0
+        newf = 0
+        if active.size:
+            e2, dfr, dfc, newf = interface_forces_blocks(s.x, s.iface, active, s.area,
+                                                        s.stiff, s.frame_cs, *law, 1.0)
+            e += e2
+        if nv:
+            flagged, pairs = pt.handed_over()
+            e3, dfr3, dfc3, newf3 = pair_list_forces_slots(s.x, s.iface, pairs, s.area,
+                                                           s.stiff, *law)
+            e += e3
+            dfr += dfr3
+            dfc += dfc3
+            newf += newf3
+            pt.activate(flagged)
+        return e, dfr, dfc, newf
 
     def _interfaces_split(self):
         """Every interface in two kernels: intact pairs in their linear range pair by pair
@@ -297,26 +339,7 @@ class Stepper:
         pt = self._pairs
         e, nv = linear_pair_forces(s.x.T, pt.ia, pt.ib, pt.wk, pt.lim, pt.stiff, pt.sig_n,
                                    pt.tau_min2, s.f.T, pt.viol)
-        dfr = dfc = 0.0
-        newf = 0
-        if self._frow is None:
-            self._frow = np.full(s.n_interfaces, -1, np.int32)
-        law = (c.sigma_n, c.tau_1, c.tau_2, c.gc, c.friction, s.dmg, s.slip, self._frow,
-               self._no_F, self._no_direct, s.f)
-        if pt.active.size:
-            e2, dfr, dfc, newf = interface_forces_blocks(s.x, s.iface, pt.active, s.area,
-                                                        s.stiff, s.frame_cs, *law, 1.0)
-            e += e2
-        if nv:
-            flagged, pairs = pt.handed_over()
-            e3, dfr3, dfc3, newf3 = pair_list_forces_slots(s.x, s.iface, pairs, s.area,
-                                                           s.stiff, *law)
-            e += e3
-            dfr += dfr3
-            dfc += dfc3
-            newf += newf3
-            pt.activate(flagged)
-        return e, dfr, dfc, newf
+        return self._full_law_phase(pt, pt.active, nv, e)
 
     def platen_phase(self) -> None:
         """Platen penalty and friction on the surface nodes."""

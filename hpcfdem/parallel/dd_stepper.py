@@ -88,11 +88,9 @@ from ..fdem.kernels_gather import (
     add_mapped,
     compact_gather,
     gather_forces_by_category,
-    interface_forces_blocks,
     linear_pair_forces_slots,
     pack_rows,
     pack_slots,
-    pair_list_forces_slots,
     unpack_rows,
     unpack_slots,
     zero_rows,
@@ -313,28 +311,14 @@ class ParallelStepper(Stepper):
         if self._pairs is None:
             self._pairs = PairTable(s, c)
         pt = self._pairs
-        F, direct, frow = self._F, self._direct, self._frow
         e, nv = linear_pair_forces_slots(s.x, pt.ia, pt.ib, pt.wk, pt.lim, pt.stiff, pt.sig_n,
-                                         pt.tau_min2, slots, frow, F, direct, s.f, pt.viol)
-        dfr = dfc = 0.0
-        newf = 0
-        law = (c.sigma_n, c.tau_1, c.tau_2, c.gc, c.friction, s.dmg, s.slip, frow, F, direct,
-               s.f)
-        act = pt.active_in(slots)
-        if act.size:
-            e2, dfr, dfc, newf = interface_forces_blocks(s.x, s.iface, act, s.area, s.stiff,
-                                                        s.frame_cs, *law, 1.0)
-            e += e2
-        if nv:
-            flagged, pairs = pt.handed_over()
-            e3, dfr3, dfc3, newf3 = pair_list_forces_slots(s.x, s.iface, pairs, s.area,
-                                                           s.stiff, *law)
-            e += e3
-            dfr += dfr3
-            dfc += dfc3
-            newf += newf3
-            pt.activate(flagged)
-        return e, dfr, dfc, newf
+                                         pt.tau_min2, slots, self._frow, self._F, self._direct,
+                                         s.f, pt.viol)
+        return self._full_law_phase(pt, pt.active_in(slots), nv, e)
+
+    def _delivery(self) -> tuple:
+        """(frow, F, direct): forces of the boundary slots go to their rows of F."""
+        return self._frow, self._F, self._direct
 
     def reduce_phase(self) -> None:
         """Global platen forces and newly failed pairs (one 3-double Allreduce)."""
