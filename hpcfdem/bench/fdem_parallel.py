@@ -75,15 +75,7 @@ def worker(args) -> dict | None:
         st.step()
     warm_s = time.perf_counter() - t0
     n = int(args.steps)
-    per_step = np.empty(n)
-    comm.Barrier()
-    t0 = time.perf_counter()
-    for i in range(n):
-        ts = time.perf_counter()
-        st.step()
-        per_step[i] = time.perf_counter() - ts
-    comm.Barrier()
-    wall = time.perf_counter() - t0
+    wall, per_step = _time_steps(st, n, comm.Barrier)
     # per step, the slowest rank (the steps are synchronised by the halo messages)
     step_max = np.empty(n)
     comm.Allreduce(per_step, step_max, op=MPI.MAX)
@@ -143,6 +135,24 @@ def worker(args) -> dict | None:
     }
 
 
+def _time_steps(stepper, n: int, sync=None):
+    """(wall clock of ``n`` steps [s], (n,) each step's time [s]); ``sync`` (a barrier) is
+    called before and after."""
+    import numpy as np
+
+    per_step = np.empty(n)
+    if sync is not None:
+        sync()
+    t0 = time.perf_counter()
+    for i in range(n):
+        ts = time.perf_counter()
+        stepper.step()
+        per_step[i] = time.perf_counter() - ts
+    if sync is not None:
+        sync()
+    return time.perf_counter() - t0, per_step
+
+
 def _serial_step_times(scene, args, n: int) -> dict:
     """The serial Stepper (:mod:`hpcfdem.fdem.solver`) on the same mesh, timed like the
     worker's plain pass (wall clock of ``n`` steps after the warm-up): the baseline
@@ -155,13 +165,7 @@ def _serial_step_times(scene, args, n: int) -> dict:
     ser = build_stepper(scene, args.mesh)
     for _ in range(max(args.warmup, 1)):
         ser.step()
-    per_step = np.empty(n)
-    t0 = time.perf_counter()
-    for i in range(n):
-        ts = time.perf_counter()
-        ser.step()
-        per_step[i] = time.perf_counter() - ts
-    wall = time.perf_counter() - t0
+    wall, per_step = _time_steps(ser, n)
     return {"s_per_step": wall / n, "s_per_step_min": float(per_step.min()),
             "s_per_step_p10": float(np.percentile(per_step, 10))}
 
