@@ -39,7 +39,6 @@ Public
 ------
 interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1, tau_2, gc,
                        mu_f, dmg, slip, F)            per-interface forces of ``slots``
-add_rows(f, src, rows)                                f[rows] += src[rows]
 pack_rows / unpack_rows, pack_slots / unpack_slots     message buffers of ghosts and forces
 zero_rows(f, rows), add_mapped(f, src, dst, src_rows)  row helpers of the contact exchange
 linear_pair_forces_slots, pair_list_forces_slots,
@@ -197,16 +196,6 @@ def interface_forces_slots(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1,
 
 
 @njit(cache=True)
-def add_rows(f, src, rows):
-    """f[r] += src[r] for the rows ``rows`` (s,) of two (n, 3) arrays (no fastmath)."""
-    for q in range(rows.shape[0]):
-        r = rows[q]
-        f[r, 0] += src[r, 0]
-        f[r, 1] += src[r, 1]
-        f[r, 2] += src[r, 2]
-
-
-@njit(cache=True)
 def pack_rows(a, rows, buf):
     """buf[q] = a[rows[q]] for an (n, 3) array: the message of ghost or contact positions."""
     for q in range(rows.shape[0]):
@@ -227,21 +216,21 @@ def unpack_rows(buf, a, rows):
 
 
 @njit(cache=True)
-def pack_slots(F, slots, buf):
-    """buf[q] = F[slots[q]] for (q, 3, c) per-interface forces (c = 3, or 4 with the
-    category column of the split phase)."""
-    for q in range(slots.shape[0]):
-        s = slots[q]
+def pack_slots(F, rows, buf):
+    """buf[q] = F[rows[q]] for (r, 3, c) per-interface forces (c = 4 in the split phase:
+    the category column; the step passes the rows of its slots, ``frow[slots]``)."""
+    for q in range(rows.shape[0]):
+        s = rows[q]
         for a in range(3):
             for b in range(F.shape[2]):
                 buf[q, a, b] = F[s, a, b]
 
 
 @njit(cache=True)
-def unpack_slots(buf, F, slots):
-    """F[slots[q]] = buf[q] (inverse of :func:`pack_slots`)."""
-    for q in range(slots.shape[0]):
-        s = slots[q]
+def unpack_slots(buf, F, rows):
+    """F[rows[q]] = buf[q] (inverse of :func:`pack_slots`)."""
+    for q in range(rows.shape[0]):
+        s = rows[q]
         for a in range(3):
             for b in range(F.shape[2]):
                 F[s, a, b] = buf[q, a, b]
