@@ -12,6 +12,7 @@ machine ``cpu_s_per_step`` (process CPU time) and ``load_average_1min`` say how 
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import time
@@ -52,6 +53,20 @@ def _fast_path_share(s, cohesive) -> float:
     return float(ok.mean())
 
 
+def _compile_full_law(st) -> None:
+    """Compile, on a throw-away stepper ``st`` (split, with interfaces), the kernels a
+    crush reaches only once a pair leaves the linear range: the hand-over (flags to
+    pairs, the pair law, the active-list merge) and the block law. The baseline's three
+    steps did not reach them, so on a cold numba cache their compilation (~140 MB peak)
+    fell into the timed mesh's memory figure: 3.5 kB per tet against 1.6 kB warm."""
+    pt = getattr(st, "_pairs", None)
+    if pt is None or st.state.n_interfaces == 0:
+        return
+    pt.viol[0] = 1  # pair 0 of interface 0, as the linear kernel would flag it
+    st._full_law_phase(pt, pt.active, 1, 0.0)  # hand-over; interface 0 becomes active
+    st._full_law_phase(pt, pt.active, 0, 0.0)  # the block law on the active list
+
+
 def run_bench(args) -> int:
     """Run the benchmark described by the parsed ``args``; print JSON.
 
@@ -67,7 +82,7 @@ def run_bench(args) -> int:
     from ..fdem.scene import load_scene
     from ..fdem.solver import build_stepper
     from ..fdem.state import state_bytes
-    from .machine import machine_info, peak_rss_mb
+    from .machine import machine_info, peak_rss_mb, reset_peak_rss, rss_mb
 
     scene = load_scene(None, list(args.set))
     # baseline: interpreter + libraries + compiled kernels (a few steps on the bundled
@@ -79,8 +94,12 @@ def run_bench(args) -> int:
         tiny = build_stepper(scene, small)
         for _ in range(3):
             tiny.step()
+        _compile_full_law(tiny)
         del tiny
-    rss0 = peak_rss_mb()
+    gc.collect()
+    # the peak restarts here: compiling on a cold cache peaks above the mesh's own state
+    peak_reset = reset_peak_rss()
+    rss0 = rss_mb() if peak_reset else peak_rss_mb()
     t0 = time.perf_counter()
     st = build_stepper(scene, args.mesh)
     setup_s = time.perf_counter() - t0
@@ -148,6 +167,7 @@ def run_bench(args) -> int:
         "peak_rss_mb": rss_peak,
         "baseline_rss_mb": rss0,
         "rss_above_baseline_bytes_per_tet": (rss_peak - rss0) * 2**20 / s.n_tets,
+        "peak_rss_reset_after_baseline": peak_reset,
         "finite": bool(np.isfinite(s.x).all()),
         "machine": machine_info(),
     }

@@ -3,7 +3,9 @@
 Public functions
 ----------------
 machine_info() -> dict    cores, memory, CPU model, python, git hash
-peak_rss_mb() -> float    peak resident set size of this process, MB
+peak_rss_mb() -> float    peak resident set size of this process, MB (since the last reset)
+rss_mb() -> float         resident set size now, MB
+reset_peak_rss() -> bool  restart the peak from the current size (Linux clear_refs)
 """
 
 from __future__ import annotations
@@ -18,6 +20,31 @@ from ..provenance import git_hash
 def peak_rss_mb() -> float:
     """Peak resident set size of this process in MB (Linux ru_maxrss is in kB)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def rss_mb() -> float:
+    """Resident set size of this process now in MB (VmRSS; the peak where /proc lacks it)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return peak_rss_mb()
+
+
+def reset_peak_rss() -> bool:
+    """Restart this process's peak RSS (VmHWM, and ru_maxrss with it) from its current
+    size, so that a later :func:`peak_rss_mb` measures only what came after (a warm-up's
+    transient, e.g. numba compiling, then no longer hides the figure). False where the
+    kernel does not allow it (not Linux, or /proc/self/clear_refs not writable)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+        return True
+    except OSError:
+        return False
 
 
 def machine_info() -> dict:
