@@ -6,7 +6,8 @@ ones not built yet are not listed.
 
 from __future__ import annotations
 
-BENCHES = ("shapes", "fdem", "kernels", "campaign", "accuracy", "stability", "scene_cost")
+BENCHES = ("shapes", "fdem", "kernels", "campaign", "accuracy", "stability", "scene_cost",
+           "partition")
 
 
 def register(sub) -> None:

@@ -1,9 +1,10 @@
 """``hpcfdem bench fdem --ranks 1,2``: seconds per domain-decomposed FDEM step on N ranks.
 
 For each rank count the benchmark launches ``mpiexec -n N`` itself (one thread per rank)
-on this module's worker, which builds the partitioned grain (METIS), compiles and warms
-up, then times ``--steps`` steps twice: plain (the figure, max over ranks of the wall time
-between two barriers) and with per-phase timers (where the time goes: interior forces,
+on this module's worker, which builds the partitioned grain (``--partition``, default
+auto), compiles and warms up (plus ``--advance`` untimed crushing steps), then times
+``--steps`` steps twice: plain (the figure, max over ranks of the wall time between two
+barriers) and with per-phase timers (where the time goes: interior forces,
 halo wait, halo compute, gather, platens + reduction, contact, integration). Halo bytes
 per step are the bytes of the ghost-position and halo-force messages every rank sends.
 Prints one JSON object with the speed-up against the first rank count and the machine
@@ -43,16 +44,21 @@ import subprocess
 import sys
 import time
 
+from ..parallel.partition import DEFAULT_PARTITION, PARTITION_METHODS
+
 PHASES = ("interior", "halo_wait", "halo_compute", "gather", "platens", "reduce", "contact",
           "integrate")
 
 
 def add_ranks_argument(p) -> None:
-    """Add ``--ranks`` (comma list, e.g. 1,2) and ``--bind`` to a bench parser."""
+    """Add ``--ranks`` (comma list, e.g. 1,2), ``--bind`` and ``--partition`` to a bench
+    parser."""
     p.add_argument("--ranks", default=None,
                    help="rank counts to measure with mpiexec, e.g. 1,2 (domain decomposition)")
     p.add_argument("--bind", default="core", choices=("core", "none"),
                    help="mpiexec --bind-to (default core)")
+    p.add_argument("--partition", default=DEFAULT_PARTITION, choices=PARTITION_METHODS,
+                   help=f"partitioner of the decomposed runs (default {DEFAULT_PARTITION})")
 
 
 def worker(args) -> dict | None:
@@ -68,10 +74,11 @@ def worker(args) -> dict | None:
     comm = init_mpi()
     scene = load_scene(None, list(args.set))
     t0 = time.perf_counter()
-    st, stats = build_parallel_stepper(comm, scene, args.mesh)
+    st, stats = build_parallel_stepper(comm, scene, args.mesh,
+                                       getattr(args, "partition", DEFAULT_PARTITION))
     setup_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    for _ in range(max(args.warmup, 1)):
+    for _ in range(max(args.warmup, 1) + max(getattr(args, "advance", 0), 0)):
         st.step()
     warm_s = time.perf_counter() - t0
     n = int(args.steps)
@@ -163,7 +170,7 @@ def _serial_step_times(scene, args, n: int) -> dict:
     from ..fdem.solver import build_stepper
 
     ser = build_stepper(scene, args.mesh)
-    for _ in range(max(args.warmup, 1)):
+    for _ in range(max(args.warmup, 1) + max(getattr(args, "advance", 0), 0)):
         ser.step()
     wall, per_step = _time_steps(ser, n)
     return {"s_per_step": wall / n, "s_per_step_min": float(per_step.min()),
@@ -178,7 +185,8 @@ def project_step(n_tets: float, ranks: int, s_per_tet: float, *, cut_coeff: floa
 
     compute  = imbalance · s_per_tet · n_tets / P          (measured per-tet cost)
     cut      = cut_coeff · (n_tets / P)^(2/3)              halo interfaces of the busiest
-                                                           rank (METIS, fitted)
+                                                           rank (METIS, fitted; the
+                                                           auto choice above 16 ranks)
     message  = 2 · neighbours · latency + cut · bytes_per_cut / bandwidth   (each way:
                ghosts out + forces back, both sized by the cut)
     ghosts are hidden behind the interior forces when their message time is shorter; the
@@ -215,7 +223,9 @@ def _launch(ranks: int, args) -> dict:
     cmd = [shutil.which("mpiexec") or "mpiexec", "-n", str(ranks), "--oversubscribe",
            "--bind-to", getattr(args, "bind", "core"), sys.executable, "-m", "mpi4py", "-m",
            "hpcfdem.bench.fdem_parallel", "--worker", "--mesh", str(args.mesh),
-           "--steps", str(args.steps), "--warmup", str(args.warmup)]
+           "--steps", str(args.steps), "--warmup", str(args.warmup),
+           "--advance", str(getattr(args, "advance", 0)),
+           "--partition", getattr(args, "partition", DEFAULT_PARTITION)]
     for s in args.set:
         cmd += ["--set", s]
     r = subprocess.run(cmd, capture_output=True, text=True, env=env,
@@ -246,6 +256,8 @@ def run_ranks(args) -> int:
         "tets": runs[0]["tets"],
         "interfaces": runs[0]["interfaces"],
         "steps": int(args.steps),
+        "advance": int(getattr(args, "advance", 0)),
+        "partition_method": getattr(args, "partition", DEFAULT_PARTITION),
         "bind": getattr(args, "bind", "core"),
         "ranks": ranks,
         "s_per_step": {str(r["ranks"]): r["s_per_step"] for r in runs},
@@ -287,6 +299,7 @@ def main(argv=None) -> int:
     p.add_argument("--mesh", default="data/bench/sphere_5120.msh")
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--warmup", type=int, default=20)
+    p.add_argument("--advance", type=int, default=0, help="untimed crushing steps first")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--json", action="store_true", help="JSON output (the default)")
     p.add_argument("--timeout", type=float, default=1800.0, help="per launch [s]")

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 def register(sub) -> None:
     """Add ``hpcfdem crush`` to the CLI."""
+    from ..parallel.partition import DEFAULT_PARTITION, PARTITION_METHODS
+
     p = sub.add_parser("crush", help="crush one grain between platens (FDEM)")
     p.add_argument("scene", help="scene TOML (jobs/sphere_crush.toml, ...)")
     p.add_argument("--out", required=True, help="output directory")
@@ -16,6 +18,10 @@ def register(sub) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override any scene key, e.g. --set material.E=90e9 (repeatable)")
     p.add_argument("--max-steps", type=int, default=None, help="cap on the number of steps")
+    p.add_argument("--partition", default=DEFAULT_PARTITION, choices=PARTITION_METHODS,
+                   help="how the grain's tets are split over the ranks of an MPI run "
+                        "(default auto: sectors around the loading axis up to 16 ranks, "
+                        "METIS above; see hpcfdem.parallel.partition)")
     p.set_defaults(func=run)
 
 

@@ -6,10 +6,10 @@
 (positions, damage, fragments bit for bit; curve and energies to the round-off of the final
 per-rank sum, ≤ 1e-15 relative in the tests).
 
-Set-up: rank 0 prepares the mesh (normalised, Morton-ordered) and partitions it with METIS
-(:func:`~hpcfdem.parallel.partition.partition_tets`); the mesh and the partition are
-broadcast, every rank builds the global State once and keeps its share
-(:func:`~hpcfdem.parallel.domain.build_domain`).
+Set-up: rank 0 prepares the mesh (normalised, Morton-ordered) and partitions it
+(:func:`~hpcfdem.parallel.partition.partition_tets`; by default sectors around the loading
+axis up to 16 ranks, METIS above); the mesh and the partition are broadcast, every rank
+builds the global State once and keeps its share (:func:`~hpcfdem.parallel.domain.build_domain`).
 
 Outputs: the curve and the energies on rank 0; the fields (final positions, damage,
 fragments, von Mises at the peak) written collectively with parallel HDF5 + an XDMF file
@@ -17,7 +17,7 @@ by :func:`write_fields` (each rank writes its own rows).
 
 Public
 ------
-build_parallel_stepper(comm, scene, mesh=None, method="metis") -> (ParallelStepper, stats)
+build_parallel_stepper(comm, scene, mesh=None, method="axial") -> (ParallelStepper, stats)
 run_parallel(stepper, max_steps=None, hooks=()) -> CrushResult on rank 0, None elsewhere
 ParallelSnapshots(out_dir, n, max_steps)   VTU snapshots of the whole grain (collective)
 crush_parallel(comm, scene, mesh=None, max_steps=None, fields=None) -> CrushResult | None
@@ -40,10 +40,10 @@ from ..fdem.state import build_state, state_bytes
 from ..meshing.cohesive import split_for_cohesion, split_tets
 from .dd_stepper import ParallelStepper
 from .domain import build_domain
-from .partition import partition_tets
+from .partition import DEFAULT_PARTITION, partition_tets
 
 
-def build_parallel_stepper(comm, scene, mesh=None, method: str = "metis"):
+def build_parallel_stepper(comm, scene, mesh=None, method: str = DEFAULT_PARTITION):
     """Mesh → partition → local domain → :class:`ParallelStepper` on every rank.
 
     A mesh error on rank 0 (which alone prepares the mesh) is raised on every rank.
@@ -188,7 +188,7 @@ def _op(name: str):
 
 
 def crush_parallel(comm, scene, mesh=None, max_steps: int | None = None,
-                   fields: str | Path | None = None, method: str = "metis"):
+                   fields: str | Path | None = None, method: str = DEFAULT_PARTITION):
     """Crush one grain over the ranks of ``comm`` (collective; every rank calls it).
 
     Parameters
@@ -197,7 +197,7 @@ def crush_parallel(comm, scene, mesh=None, max_steps: int | None = None,
     scene : Scene;  mesh : None (``scene.grain.mesh``), a path, a Surface or a TetMesh
     max_steps : cap on the number of steps
     fields : if given, write ``fields.h5`` + ``fields.xdmf`` into this directory
-    method : partitioner ("metis" or "rcb")
+    method : partitioner ("axial", "metis" or "rcb"; :mod:`hpcfdem.parallel.partition`)
 
     Returns
     -------
@@ -289,7 +289,8 @@ def _crush_cli(comm, args) -> int:
     from ..fdem.scene import load_scene
 
     scene = load_scene(args.scene, list(args.set))
-    stepper, stats = build_parallel_stepper(comm, scene, args.mesh)
+    stepper, stats = build_parallel_stepper(comm, scene, args.mesh,
+                                            getattr(args, "partition", DEFAULT_PARTITION))
     n_max = int(np.ceil(scene.platens.max_displacement / stepper.d_step)) + 1
     if args.max_steps:
         n_max = min(n_max, args.max_steps)

@@ -5,15 +5,27 @@ weighs the work it brings to a step: ``TET_WORK`` for the tet plus half of each 
 interfaces (``IFACE_WORK`` each), so balancing vertex weights balances tets + interfaces.
 The edge cut is the number of *halo interfaces* (their two tets on different ranks).
 
-METIS (pymetis, k-way, fixed seed) is the partitioner: it installs as a wheel, is the
-standard for FE meshes and cuts 20–40 % fewer interfaces than coordinate bisection here.
-Recursive coordinate bisection (``method="rcb"``) is kept as a dependency-free fallback
-and for comparison.
+Three partitioners, and the rule that picks one:
+
+* ``"axial"``: sectors around the loading axis (z through the grain's work-weighted
+  centroid), of equal work, their first cut turned to the angle of the fewest cut
+  interfaces. The work a crush adds, the full law on damaged interfaces, grows at the two
+  platens and along the axis between them; every sector spans both platens and reaches
+  the axis, so each rank gets its share of that work at every stage of the crush. On
+  sphere_5120 (``hpcfdem bench partition``) the busiest of 2–16 ranks holds 1.00–1.41× the
+  mean of the active interfaces over the crush, against up to 2.0 (2 ranks) to 13.9
+  (16 ranks) for METIS, for 1.2–2.2× its cut; a sector's cut does not shrink with P.
+* ``"metis"`` (pymetis, k-way, fixed seed): the fewest cut interfaces, blind to where the
+  load goes; the standard for a static work distribution.
+* ``"rcb"``: recursive coordinate bisection, a dependency-free fallback.
+* ``"auto"`` (the crush's default): axial up to ``AXIAL_MAX_PARTS`` ranks, METIS above,
+  where the sectors' halo outweighs the balance they buy (docs/scaling.md, "Partition").
 
 Public functions
 ----------------
 tet_work_weights(n_tets, iface_tets)                     (t,) int64 vertex weights
 partition_tets(n_tets, iface_tets, nparts, ...)          (t,) int32 part id per tet + stats
+axial_sectors(centroids, weights, nparts, iface_tets)    (t,) int32 sectors around z
 """
 
 from __future__ import annotations
@@ -22,6 +34,9 @@ import numpy as np
 
 from ..errors import ParallelError
 
+PARTITION_METHODS = ("auto", "axial", "metis", "rcb")
+DEFAULT_PARTITION = "auto"  # the crush's partitioner (module docstring)
+AXIAL_MAX_PARTS = 16  # "auto" takes sectors up to this many parts, METIS above
 TET_WORK = 2  # relative cost of one tet per step (measured: tets ≈ interfaces per element)
 IFACE_WORK = 2  # relative cost of one interface; half goes to each side
 
@@ -70,6 +85,43 @@ def _rcb(centroids: np.ndarray, weights: np.ndarray, nparts: int) -> np.ndarray:
     return part
 
 
+AXIAL_START_ANGLES = 12  # first-cut angles tried in [0, 2π/nparts): the fewest cut wins
+
+
+def _sector_parts(phi: np.ndarray, weights: np.ndarray, nparts: int, start: float):
+    order = np.argsort(np.mod(phi - start, 2.0 * np.pi), kind="stable")
+    cw = np.cumsum(weights[order])
+    part = np.empty(phi.size, np.int32)
+    part[order] = np.minimum((cw - 1) * nparts // cw[-1], nparts - 1)
+    return part
+
+
+def axial_sectors(centroids: np.ndarray, weights: np.ndarray, nparts: int,
+                  iface_tets: np.ndarray) -> np.ndarray:
+    """Sectors of equal work around the z axis through the weighted centroid.
+
+    Parameters
+    ----------
+    centroids : (t, 3) tet centroids [m];  weights : (t,) int work per tet
+    nparts : number of sectors;  iface_tets : (i, 2) the two tets of each interface
+
+    Each tet goes to the sector of its azimuth φ (about that axis); the sector cuts are at
+    the work quantiles of φ from a start angle, the one of AXIAL_START_ANGLES evenly spaced
+    in [0, 2π/nparts) that cuts the fewest interfaces (the first on a tie).
+    """
+    c = np.asarray(centroids, np.float64)
+    w = np.asarray(weights, np.int64)
+    axis = (c[:, :2] * w[:, None]).sum(axis=0) / w.sum()
+    phi = np.arctan2(c[:, 1] - axis[1], c[:, 0] - axis[0])
+    best, best_cut = None, None
+    for start in np.arange(AXIAL_START_ANGLES) * (2.0 * np.pi / nparts / AXIAL_START_ANGLES):
+        part = _sector_parts(phi, w, nparts, float(start))
+        cut = int(np.count_nonzero(part[iface_tets[:, 0]] != part[iface_tets[:, 1]]))
+        if best_cut is None or cut < best_cut:
+            best, best_cut = part, cut
+    return best
+
+
 def partition_tets(
     n_tets: int,
     iface_tets: np.ndarray,
@@ -85,21 +137,25 @@ def partition_tets(
     n_tets : number of tetrahedra
     iface_tets : (i, 2) int, the two tets of each interface
     nparts : number of parts (ranks)
-    centroids : (t, 3) tet centroids [m]; needed for ``method="rcb"``
-    method : "metis" (default) or "rcb"
+    centroids : (t, 3) tet centroids [m]; needed for ``method="axial"`` and ``"rcb"``
+        (``"auto"`` without them takes METIS)
+    method : "metis" (default here; the crush passes its own), "axial", "rcb" or "auto"
+        (axial up to AXIAL_MAX_PARTS parts, METIS above)
     seed : METIS random seed (fixed, so a partition is reproducible)
 
     Returns
     -------
     part : (t,) int32 part id of every tet
     stats : dict with ``edge_cut`` (halo interfaces), ``imbalance`` (max work / mean work),
-            ``work`` (per part) and ``method``
+            ``work`` (per part) and ``method`` (the one used: "auto" resolved)
     """
     iface_tets = np.asarray(iface_tets, dtype=np.int64).reshape(-1, 2)
     if nparts < 1:
         raise ParallelError(f"cannot partition into {nparts} parts")
     if n_tets < nparts:
         raise ParallelError(f"{n_tets} tets cannot be split over {nparts} ranks")
+    if method == "auto":
+        method = "axial" if nparts <= AXIAL_MAX_PARTS and centroids is not None else "metis"
     w = tet_work_weights(n_tets, iface_tets)
     if nparts == 1:
         part = np.zeros(n_tets, dtype=np.int32)
@@ -111,12 +167,16 @@ def partition_tets(
         graph = pymetis.CSRAdjacency(xadj, adjncy)
         _, membership = pymetis.part_graph(nparts, graph, vweights=w, options=opts)
         part = np.asarray(membership, dtype=np.int32)
-    elif method == "rcb":
+    elif method in ("rcb", "axial"):
         if centroids is None:
-            raise ParallelError("method='rcb' needs tet centroids")
-        part = _rcb(np.asarray(centroids, dtype=np.float64), w, nparts)
+            raise ParallelError(f"method={method!r} needs tet centroids")
+        if method == "rcb":
+            part = _rcb(np.asarray(centroids, dtype=np.float64), w, nparts)
+        else:
+            part = axial_sectors(centroids, w, nparts, iface_tets)
     else:
-        raise ParallelError(f"unknown partition method {method!r} (metis or rcb)")
+        raise ParallelError(f"unknown partition method {method!r} "
+                            f"(one of {', '.join(PARTITION_METHODS)})")
     work = np.bincount(part, weights=w, minlength=nparts)
     cut = int(np.count_nonzero(part[iface_tets[:, 0]] != part[iface_tets[:, 1]]))
     stats = {
