@@ -123,21 +123,37 @@ def _compact(points: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return np.ascontiguousarray(points[used]), remap[tets]
 
 
+def _meshio_read(p: Path):
+    """The mesh in ``p`` by meshio's reader of each format its suffix may be (gmsh first
+    for ``.msh``), never through ``meshio.read``: that prints a failed reader's error to
+    stdout (corrupting a benchmark's JSON) and exits the process when none parses.
+    Raises GrainFileError naming the file."""
+    import meshio
+
+    if not p.is_file():
+        raise GrainFileError(f"{p}: no such file")
+    suffix = p.suffix.lower()
+    formats = ["gmsh", "ansys"] if suffix == ".msh" else meshio.extension_to_filetypes.get(suffix)
+    if not formats:
+        raise GrainFileError(f"{p}: unknown mesh format {suffix!r}")
+    errors = []
+    for fmt in formats:
+        try:
+            return getattr(meshio, fmt).read(str(p))
+        except Exception as exc:  # meshio's readers raise many kinds on bad input
+            msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            errors.append(f"as {fmt}: {msg[:120]}")
+    raise GrainFileError(f"{p}: cannot read mesh ({'; '.join(errors)})")
+
+
 def read_tet_mesh(path: str | Path) -> TetMesh:
     """Read a tetrahedral mesh (gmsh ``.msh`` or any format meshio reads).
 
     Units are taken as metres. Tets are re-oriented to positive volume; the boundary is
     recomputed from the tets (so it is always consistent with them).
     """
-    import meshio
-
     p = Path(path)
-    try:
-        m = meshio.read(p)
-    except FileNotFoundError:
-        raise GrainFileError(f"{p}: no such file") from None
-    except Exception as exc:  # meshio raises many kinds
-        raise GrainFileError(f"{p}: cannot read mesh ({exc})") from None
+    m = _meshio_read(p)
     blocks = [c.data for c in m.cells if c.type == "tetra"]
     if not blocks:
         raise MeshError(f"{p}: no tetrahedra in the file (a surface mesh? use mesh_surface)")
@@ -294,15 +310,8 @@ def load_grain_mesh(
     """A grain from a file: a tetrahedral mesh is read, a surface mesh (only triangles,
     e.g. .stl/.obj/.ply or a surface .msh) is volume-meshed with gmsh; then normalised.
     """
-    import meshio
-
     p = Path(path)
-    try:
-        m = meshio.read(p)
-    except FileNotFoundError:
-        raise GrainFileError(f"{p}: no such file") from None
-    except Exception as exc:
-        raise GrainFileError(f"{p}: cannot read mesh ({exc})") from None
+    m = _meshio_read(p)
     if any(c.type == "tetra" for c in m.cells):
         mesh = read_tet_mesh(p)
     else:

@@ -81,7 +81,9 @@ def _read_mesh_raw(path: Path, fmt: str, unit: float) -> Surface:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            mesh = meshio.read(path, file_format=fmt)
+            # the format's own reader: meshio.read prints a reader's ReadError to stdout
+            # and exits the process when no reader parses the file
+            mesh = getattr(meshio, fmt).read(str(path))
     except GrainFileError:
         raise
     except Exception as exc:  # meshio raises many types on corrupt input

@@ -32,6 +32,19 @@ def test_read_bundled_sphere(repo_root):
     assert nv - edges.shape[0] + b.shape[0] == 2
 
 
+def test_reading_a_msh_prints_nothing(repo_root, capfd):
+    """A bench's JSON is the whole of stdout: meshio must not try (and report) ANSYS first."""
+    read_tet_mesh(repo_root / "data/bench/sphere_320.msh")
+    assert capfd.readouterr().out == ""
+
+
+def test_garbage_msh_names_the_file(tmp_path):
+    bad = tmp_path / "garbage.msh"
+    bad.write_text("this is not a mesh\n")
+    with pytest.raises(GrainFileError, match="garbage.msh"):
+        read_tet_mesh(bad)
+
+
 def test_missing_file_names_it(tmp_path):
     with pytest.raises(GrainFileError, match="nope.msh"):
         read_tet_mesh(tmp_path / "nope.msh")

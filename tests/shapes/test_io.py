@@ -59,6 +59,8 @@ def test_truncated_binary_stl(tmp_path, ellipsoid):
         ("g.obj", b"this is not an obj file\n\x00\x01", "cannot parse|no surface|no vertices"),
         ("g.ply", b"ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n", "cannot parse"),
         ("g.xyz", b"1 2 3\n", "unknown surface format"),
+        # meshio.read would print this reader's ReadError and exit the process
+        ("g.vtu", b"garbage here\n", "cannot parse as VTU"),
     ],
 )
 def test_corrupt_files_are_grainfileerrors(tmp_path, name, content, fragment):
