@@ -9,6 +9,7 @@ tet_volumes(points, tets)        signed volumes (t,) [m³]
 boundary_triangles(tets)         faces used by one tet only, outward (b, 3)
 box_mesh(n, size)                structured box of 6 Kuhn tets per cell (verification)
 read_tet_mesh(path)              a gmsh .msh (any format meshio reads) → TetMesh
+read_mesh_file(path)             meshio.Mesh, bad input a GrainFileError (never sys.exit)
 mesh_surface(surface, ...)       gmsh volume mesh of a closed Surface, boundary triangles kept
 normalise_grain(mesh, ...)       centre, scale to an equivalent-sphere diameter, orient the
                                  smallest principal dimension along z
@@ -123,13 +124,14 @@ def _compact(points: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return np.ascontiguousarray(points[used]), remap[tets]
 
 
-def _meshio_read(p: Path):
-    """The mesh in ``p`` by meshio's reader of each format its suffix may be (gmsh first
+def read_mesh_file(p: str | Path):
+    """The meshio.Mesh in file ``p`` by meshio's reader of each format its suffix may be (gmsh first
     for ``.msh``), never through ``meshio.read``: that prints a failed reader's error to
     stdout (corrupting a benchmark's JSON) and exits the process when none parses.
     Raises GrainFileError naming the file."""
     import meshio
 
+    p = Path(p)
     if not p.is_file():
         raise GrainFileError(f"{p}: no such file")
     suffix = p.suffix.lower()
@@ -153,7 +155,7 @@ def read_tet_mesh(path: str | Path) -> TetMesh:
     recomputed from the tets (so it is always consistent with them).
     """
     p = Path(path)
-    m = _meshio_read(p)
+    m = read_mesh_file(p)
     blocks = [c.data for c in m.cells if c.type == "tetra"]
     if not blocks:
         raise MeshError(f"{p}: no tetrahedra in the file (a surface mesh? use mesh_surface)")
@@ -311,7 +313,7 @@ def load_grain_mesh(
     e.g. .stl/.obj/.ply or a surface .msh) is volume-meshed with gmsh; then normalised.
     """
     p = Path(path)
-    m = _meshio_read(p)
+    m = read_mesh_file(p)
     if any(c.type == "tetra" for c in m.cells):
         mesh = read_tet_mesh(p)
     else:

@@ -45,16 +45,13 @@ def _read(path: str, unit: float | None):
 
 
 def _read_meshio(path: str, unit: float | None):
-    import meshio
     import numpy as np
 
     from ..errors import GrainFileError
+    from ..meshing.tets import read_mesh_file
     from .surface import Surface
 
-    try:
-        mesh = meshio.read(path)
-    except Exception as exc:
-        raise GrainFileError(f"{path}: cannot read the mesh ({exc})") from exc
+    mesh = read_mesh_file(path)
     tri = [c.data for c in mesh.cells if c.type == "triangle"]
     if not tri:
         raise GrainFileError(f"{path}: no triangles in the file")
