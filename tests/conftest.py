@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -39,3 +40,22 @@ def shared_tmp(comm, tmp_path_factory):
 def repo_root() -> Path:
     """The checkout's top directory."""
     return ROOT
+
+
+def _lattice(nx: int, ny: int, nz: int):
+    """nx × ny × nz unit cells as stand-in 'tets': (n cells, (i, 2) face-neighbour pairs as
+    interfaces, (n, 3) cell centres)."""
+    idx = np.arange(nx * ny * nz).reshape(nx, ny, nz)
+    pairs = [np.stack([idx[:-1].ravel(), idx[1:].ravel()], 1),
+             np.stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()], 1),
+             np.stack([idx[:, :, :-1].ravel(), idx[:, :, 1:].ravel()], 1)]
+    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"),
+                 -1).reshape(-1, 3)
+    return nx * ny * nz, np.concatenate(pairs), g.astype(float)
+
+
+@pytest.fixture(scope="session")
+def lattice():
+    """A cell lattice with face neighbours as interfaces (the partitioners' test graph):
+    ``lattice(nx, ny, nz) -> (n, iface pairs, centres)``."""
+    return _lattice

@@ -82,6 +82,7 @@ def run_bench(args) -> int:
     from ..fdem.scene import load_scene
     from ..fdem.solver import build_stepper
     from ..fdem.state import state_bytes
+    from .fdem_parallel import untimed_steps
     from .machine import machine_info, peak_rss_mb, reset_peak_rss, rss_mb
 
     scene = load_scene(None, list(args.set))
@@ -104,7 +105,7 @@ def run_bench(args) -> int:
     st = build_stepper(scene, args.mesh)
     setup_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    for _ in range(max(args.warmup, 1) + max(args.advance, 0)):
+    for _ in range(untimed_steps(args)):
         st.step()
     warm_s = time.perf_counter() - t0
     n = int(args.steps)

@@ -61,6 +61,11 @@ def add_ranks_argument(p) -> None:
                    help=f"partitioner of the decomposed runs (default {DEFAULT_PARTITION})")
 
 
+def untimed_steps(args) -> int:
+    """Steps run before timing: the warm-up (≥ 1, it compiles) plus ``--advance``."""
+    return max(args.warmup, 1) + max(args.advance, 0)
+
+
 def worker(args) -> dict | None:
     """Time the ParallelStepper on COMM_WORLD; rank 0 returns the figures."""
     import numpy as np
@@ -74,11 +79,10 @@ def worker(args) -> dict | None:
     comm = init_mpi()
     scene = load_scene(None, list(args.set))
     t0 = time.perf_counter()
-    st, stats = build_parallel_stepper(comm, scene, args.mesh,
-                                       getattr(args, "partition", DEFAULT_PARTITION))
+    st, stats = build_parallel_stepper(comm, scene, args.mesh, args.partition)
     setup_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    for _ in range(max(args.warmup, 1) + max(getattr(args, "advance", 0), 0)):
+    for _ in range(untimed_steps(args)):
         st.step()
     warm_s = time.perf_counter() - t0
     n = int(args.steps)
@@ -170,7 +174,7 @@ def _serial_step_times(scene, args, n: int) -> dict:
     from ..fdem.solver import build_stepper
 
     ser = build_stepper(scene, args.mesh)
-    for _ in range(max(args.warmup, 1) + max(getattr(args, "advance", 0), 0)):
+    for _ in range(untimed_steps(args)):
         ser.step()
     wall, per_step = _time_steps(ser, n)
     return {"s_per_step": wall / n, "s_per_step_min": float(per_step.min()),
@@ -224,8 +228,7 @@ def _launch(ranks: int, args) -> dict:
            "--bind-to", getattr(args, "bind", "core"), sys.executable, "-m", "mpi4py", "-m",
            "hpcfdem.bench.fdem_parallel", "--worker", "--mesh", str(args.mesh),
            "--steps", str(args.steps), "--warmup", str(args.warmup),
-           "--advance", str(getattr(args, "advance", 0)),
-           "--partition", getattr(args, "partition", DEFAULT_PARTITION)]
+           "--advance", str(args.advance), "--partition", args.partition]
     for s in args.set:
         cmd += ["--set", s]
     r = subprocess.run(cmd, capture_output=True, text=True, env=env,
@@ -256,8 +259,8 @@ def run_ranks(args) -> int:
         "tets": runs[0]["tets"],
         "interfaces": runs[0]["interfaces"],
         "steps": int(args.steps),
-        "advance": int(getattr(args, "advance", 0)),
-        "partition_method": getattr(args, "partition", DEFAULT_PARTITION),
+        "advance": int(args.advance),
+        "partition_method": args.partition,
         "bind": getattr(args, "bind", "core"),
         "ranks": ranks,
         "s_per_step": {str(r["ranks"]): r["s_per_step"] for r in runs},
@@ -293,8 +296,8 @@ def run_ranks(args) -> int:
     return 0
 
 
-def main(argv=None) -> int:
-    """Stand-alone entry: ``--ranks 1,2`` launches mpiexec; ``--worker`` is one run."""
+def build_parser() -> argparse.ArgumentParser:
+    """The stand-alone entry's arguments (also what the launched workers parse)."""
     p = argparse.ArgumentParser(prog="python -m hpcfdem.bench.fdem_parallel")
     p.add_argument("--mesh", default="data/bench/sphere_5120.msh")
     p.add_argument("--steps", type=int, default=200)
@@ -305,7 +308,12 @@ def main(argv=None) -> int:
     p.add_argument("--timeout", type=float, default=1800.0, help="per launch [s]")
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     add_ranks_argument(p)
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv=None) -> int:
+    """Stand-alone entry: ``--ranks 1,2`` launches mpiexec; ``--worker`` is one run."""
+    args = build_parser().parse_args(argv)
     if args.worker:
         res = worker(args)
         if res is not None:

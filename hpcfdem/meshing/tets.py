@@ -125,11 +125,12 @@ def _compact(points: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def read_mesh_file(p: str | Path):
-    """The meshio.Mesh in file ``p`` by meshio's reader of each format its suffix may be (gmsh first
-    for ``.msh``), never through ``meshio.read``: that prints a failed reader's error to
-    stdout (corrupting a benchmark's JSON) and exits the process when none parses.
-    Raises GrainFileError naming the file."""
+    """The meshio.Mesh in file ``p``, read as each format its suffix may be (gmsh first for
+    ``.msh``) by :func:`hpcfdem.shapes.io.read_with_meshio`; a GrainFileError naming the
+    file when it is missing or no reader parses it."""
     import meshio
+
+    from ..shapes.io import read_with_meshio
 
     p = Path(p)
     if not p.is_file():
@@ -138,14 +139,7 @@ def read_mesh_file(p: str | Path):
     formats = ["gmsh", "ansys"] if suffix == ".msh" else meshio.extension_to_filetypes.get(suffix)
     if not formats:
         raise GrainFileError(f"{p}: unknown mesh format {suffix!r}")
-    errors = []
-    for fmt in formats:
-        try:
-            return getattr(meshio, fmt).read(str(p))
-        except Exception as exc:  # meshio's readers raise many kinds on bad input
-            msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            errors.append(f"as {fmt}: {msg[:120]}")
-    raise GrainFileError(f"{p}: cannot read mesh ({'; '.join(errors)})")
+    return read_with_meshio(p, formats)
 
 
 def read_tet_mesh(path: str | Path) -> TetMesh:

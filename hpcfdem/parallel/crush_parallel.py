@@ -17,7 +17,7 @@ by :func:`write_fields` (each rank writes its own rows).
 
 Public
 ------
-build_parallel_stepper(comm, scene, mesh=None, method="axial") -> (ParallelStepper, stats)
+build_parallel_stepper(comm, scene, mesh=None, method="auto") -> (ParallelStepper, stats)
 run_parallel(stepper, max_steps=None, hooks=()) -> CrushResult on rank 0, None elsewhere
 ParallelSnapshots(out_dir, n, max_steps)   VTU snapshots of the whole grain (collective)
 crush_parallel(comm, scene, mesh=None, max_steps=None, fields=None) -> CrushResult | None
@@ -197,7 +197,7 @@ def crush_parallel(comm, scene, mesh=None, max_steps: int | None = None,
     scene : Scene;  mesh : None (``scene.grain.mesh``), a path, a Surface or a TetMesh
     max_steps : cap on the number of steps
     fields : if given, write ``fields.h5`` + ``fields.xdmf`` into this directory
-    method : partitioner ("axial", "metis" or "rcb"; :mod:`hpcfdem.parallel.partition`)
+    method : partitioner ("auto", "axial", "metis" or "rcb"; :mod:`hpcfdem.parallel.partition`)
 
     Returns
     -------

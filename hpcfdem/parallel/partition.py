@@ -64,6 +64,11 @@ def _csr(n_tets: int, iface_tets: np.ndarray):
     return xadj, dst.astype(np.int64)
 
 
+def _edge_cut(part: np.ndarray, iface_tets: np.ndarray) -> int:
+    """Interfaces whose two tets are in different parts (the halo interfaces)."""
+    return int(np.count_nonzero(part[iface_tets[:, 0]] != part[iface_tets[:, 1]]))
+
+
 def _rcb(centroids: np.ndarray, weights: np.ndarray, nparts: int) -> np.ndarray:
     """Recursive coordinate bisection: split along the longest extent at the weighted median."""
     part = np.zeros(len(weights), dtype=np.int32)
@@ -116,7 +121,7 @@ def axial_sectors(centroids: np.ndarray, weights: np.ndarray, nparts: int,
     best, best_cut = None, None
     for start in np.arange(AXIAL_START_ANGLES) * (2.0 * np.pi / nparts / AXIAL_START_ANGLES):
         part = _sector_parts(phi, w, nparts, float(start))
-        cut = int(np.count_nonzero(part[iface_tets[:, 0]] != part[iface_tets[:, 1]]))
+        cut = _edge_cut(part, iface_tets)
         if best_cut is None or cut < best_cut:
             best, best_cut = part, cut
     return best
@@ -167,21 +172,19 @@ def partition_tets(
         graph = pymetis.CSRAdjacency(xadj, adjncy)
         _, membership = pymetis.part_graph(nparts, graph, vweights=w, options=opts)
         part = np.asarray(membership, dtype=np.int32)
-    elif method in ("rcb", "axial"):
-        if centroids is None:
-            raise ParallelError(f"method={method!r} needs tet centroids")
-        if method == "rcb":
-            part = _rcb(np.asarray(centroids, dtype=np.float64), w, nparts)
-        else:
-            part = axial_sectors(centroids, w, nparts, iface_tets)
+    elif method in ("rcb", "axial") and centroids is None:
+        raise ParallelError(f"method={method!r} needs tet centroids")
+    elif method == "rcb":
+        part = _rcb(np.asarray(centroids, dtype=np.float64), w, nparts)
+    elif method == "axial":
+        part = axial_sectors(centroids, w, nparts, iface_tets)
     else:
         raise ParallelError(f"unknown partition method {method!r} "
                             f"(one of {', '.join(PARTITION_METHODS)})")
     work = np.bincount(part, weights=w, minlength=nparts)
-    cut = int(np.count_nonzero(part[iface_tets[:, 0]] != part[iface_tets[:, 1]]))
     stats = {
         "method": method if nparts > 1 else "none",
-        "edge_cut": cut,
+        "edge_cut": _edge_cut(part, iface_tets),
         "imbalance": float(work.max() / work.mean()),
         "work": work.astype(np.int64).tolist(),
     }

@@ -16,6 +16,7 @@ MESH_SUFFIXES, ANM_SUFFIXES
 read_surface(path, ...) -> Surface
 read_surface_with_report(path, ...) -> (Surface, ValidationReport)
 write_surface(surface, path, unit=1.0)
+read_with_meshio(path, formats) -> meshio.Mesh   (bad input: GrainFileError, never sys.exit)
 """
 
 from __future__ import annotations
@@ -73,22 +74,34 @@ def _triangles_from_meshio(mesh, path: Path) -> np.ndarray:
     return np.concatenate(tris).astype(np.int64)
 
 
-def _read_mesh_raw(path: Path, fmt: str, unit: float) -> Surface:
+def read_with_meshio(path: Path, formats):
+    """The meshio.Mesh in ``path`` from the first of ``formats`` (meshio format names) whose
+    reader parses it; else a GrainFileError naming the file and every reader's complaint.
+
+    Each format's own reader is called, never ``meshio.read``: that prints a failed
+    reader's error to stdout (which corrupts a benchmark's JSON) and exits the process
+    when no reader parses the file.
+    """
     import meshio
 
+    errors = []
+    for fmt in formats:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                return getattr(meshio, fmt).read(str(path))
+        except GrainFileError:
+            raise
+        except Exception as exc:  # meshio raises many types on corrupt input
+            msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            errors.append(f"as {fmt.upper()} ({msg[:120]})")
+    raise GrainFileError(f"{path}: cannot parse " + " or ".join(errors))
+
+
+def _read_mesh_raw(path: Path, fmt: str, unit: float) -> Surface:
     if fmt == "stl":
         _check_binary_stl(path)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            # the format's own reader: meshio.read prints a reader's ReadError to stdout
-            # and exits the process when no reader parses the file
-            mesh = getattr(meshio, fmt).read(str(path))
-    except GrainFileError:
-        raise
-    except Exception as exc:  # meshio raises many types on corrupt input
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise GrainFileError(f"{path}: cannot parse as {fmt.upper()} ({msg[:120]})") from None
+    mesh = read_with_meshio(path, [fmt])
     pts = np.asarray(mesh.points, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[0] == 0:
         raise GrainFileError(f"{path}: no vertices in the file")

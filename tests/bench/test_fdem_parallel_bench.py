@@ -3,7 +3,6 @@ gives the speed-up against it next to the one against the decomposed code on 1 r
 
 from __future__ import annotations
 
-import argparse
 import json
 
 import pytest
@@ -12,10 +11,12 @@ from hpcfdem.bench import fdem_parallel
 
 
 def _args(repo_root, **kw):
-    a = dict(mesh=str(repo_root / "data/bench/sphere_320.msh"), steps=4, warmup=2, set=[],
-             ranks="1,2", bind="core", timeout=60.0, json=True)
-    a.update(kw)
-    return argparse.Namespace(**a)
+    a = fdem_parallel.build_parser().parse_args(
+        ["--mesh", str(repo_root / "data/bench/sphere_320.msh"), "--steps", "4", "--warmup",
+         "2", "--ranks", "1,2", "--bind", "core", "--timeout", "60", "--json"])
+    for k, v in kw.items():
+        setattr(a, k, v)
+    return a
 
 
 def test_one_rank_worker_times_the_serial_stepper(repo_root):

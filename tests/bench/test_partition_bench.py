@@ -10,23 +10,13 @@ from hpcfdem.bench.partition import COSTS, _spans, evaluate, record_active
 from hpcfdem.fdem.scene import load_scene
 
 
-def _tall_lattice(nx=8, ny=8, nz=14):
-    idx = np.arange(nx * ny * nz).reshape(nx, ny, nz)
-    pairs = [np.stack([idx[:-1].ravel(), idx[1:].ravel()], 1),
-             np.stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()], 1),
-             np.stack([idx[:, :, :-1].ravel(), idx[:, :, 1:].ravel()], 1)]
-    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"),
-                 -1).reshape(-1, 3).astype(float)
-    return g, np.concatenate(pairs)
-
-
 def test_spans_cover_the_run():
     s = _spans([10, 30, 100], 1000)
     assert s.tolist() == [20, 45, 935] and s.sum() == 1000
 
 
-def test_shares_and_model_on_a_lattice():
-    cents, it = _tall_lattice()
+def test_shares_and_model_on_a_lattice(lattice):
+    _, it, cents = lattice(8, 8, 14)
     z = cents[:, 2]
     top = np.flatnonzero((z[it[:, 0]] == z.max()) & (z[it[:, 1]] == z.max()))
     rows = evaluate(cents, it, {100: top}, [2], ("axial", "rcb"), total_steps=200)

@@ -14,30 +14,14 @@ from hpcfdem.parallel.partition import (
 )
 
 
-def _box_graph(nx, ny, nz):
-    """A lattice of nx × ny × nz cells with face neighbours as interfaces."""
-    idx = np.arange(nx * ny * nz).reshape(nx, ny, nz)
-    pairs = [np.stack([idx[:-1].ravel(), idx[1:].ravel()], 1),
-             np.stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()], 1),
-             np.stack([idx[:, :, :-1].ravel(), idx[:, :, 1:].ravel()], 1)]
-    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"),
-                 -1).reshape(-1, 3)
-    return nx * ny * nz, np.concatenate(pairs), g.astype(float)
-
-
-def _grid_graph(n):
-    """An n×n×n lattice of 'tets' (cells) with face neighbours as interfaces."""
-    return _box_graph(n, n, n)
-
-
 def test_weights_count_interfaces():
     w = tet_work_weights(3, np.array([[0, 1], [1, 2]]))
     assert w.tolist() == [3, 4, 3]
 
 
 @pytest.mark.parametrize("method", ["metis", "rcb", "axial"])
-def test_two_parts_balanced_and_cut_small(method):
-    n, ifaces, cents = _grid_graph(12)
+def test_two_parts_balanced_and_cut_small(method, lattice):
+    n, ifaces, cents = lattice(12, 12, 12)
     part, st = partition_tets(n, ifaces, 2, centroids=cents, method=method)
     assert set(np.unique(part)) == {0, 1}
     assert st["imbalance"] < 1.03
@@ -47,8 +31,8 @@ def test_two_parts_balanced_and_cut_small(method):
 
 
 @pytest.mark.parametrize("method", ["metis", "rcb", "axial"])
-def test_deterministic(method):
-    n, ifaces, cents = _grid_graph(8)
+def test_deterministic(method, lattice):
+    n, ifaces, cents = lattice(8, 8, 8)
     a, _ = partition_tets(n, ifaces, 4, centroids=cents, method=method)
     b, _ = partition_tets(n, ifaces, 4, centroids=cents, method=method)
     np.testing.assert_array_equal(a, b)
@@ -68,11 +52,11 @@ def _loaded_share(part, cents, nparts):
 
 
 @pytest.mark.parametrize("nparts", [2, 3, 4])
-def test_axial_sectors_share_the_loaded_ends(nparts):
+def test_axial_sectors_share_the_loaded_ends(nparts, lattice):
     """Each sector spans the whole height, so the cells next to either platen (z ends) and
     along the axis between them, where a crush damages interfaces first, are shared evenly;
     on a tall lattice a bisection puts each end on one rank instead."""
-    n, ifaces, cents = _box_graph(10, 10, 16)
+    n, ifaces, cents = lattice(10, 10, 16)
     part, st = partition_tets(n, ifaces, nparts, centroids=cents, method="axial")
     assert st["imbalance"] < 1.05
     z = cents[:, 2]
@@ -84,8 +68,8 @@ def test_axial_sectors_share_the_loaded_ends(nparts):
     assert _loaded_share(rcb, cents, 2)[0] == 2.0  # the bisection is across z
 
 
-def test_axial_start_angle_takes_the_fewest_cut():
-    n, ifaces, cents = _grid_graph(10)
+def test_axial_start_angle_takes_the_fewest_cut(lattice):
+    n, ifaces, cents = lattice(10, 10, 10)
     w = tet_work_weights(n, ifaces)
     part = axial_sectors(cents, w, 2, ifaces)
     cut = np.count_nonzero(part[ifaces[:, 0]] != part[ifaces[:, 1]])
@@ -94,9 +78,9 @@ def test_axial_start_angle_takes_the_fewest_cut():
     assert AXIAL_START_ANGLES >= 2
 
 
-def test_auto_takes_sectors_for_few_ranks_and_metis_for_many():
+def test_auto_takes_sectors_for_few_ranks_and_metis_for_many(lattice):
     assert DEFAULT_PARTITION == "auto"
-    n, ifaces, cents = _grid_graph(12)
+    n, ifaces, cents = lattice(12, 12, 12)
     few, st_few = partition_tets(n, ifaces, 2, centroids=cents, method="auto")
     axial, _ = partition_tets(n, ifaces, 2, centroids=cents, method="axial")
     assert st_few["method"] == "axial"
