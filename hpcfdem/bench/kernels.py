@@ -16,7 +16,14 @@ round by round so that both see the same machine; each figure is the fastest rou
   once the grain is loaded (``--advance 8000`` reaches D = 16 µm on sphere_5120 at the
   default 2 nm per step, 58 k active interfaces);
 * integrate: the leapfrog on C-ordered (n, 3) rows against ``leapfrog_split`` on the
-  component-major storage.
+  component-major storage;
+* prefetch_linear, prefetch_full_law: the serial linear kernel on every interface and the
+  block law on the active ones without software prefetch (``ahead = 0``) against the
+  step's distance (:data:`hpcfdem.fdem.prefetch.AHEAD`); the same arithmetic, so the
+  figures differ only by the memory stalls the prefetch hides.
+
+Each figure is reported as the fastest round (``ms_per_call``) and the median round
+(``ms_per_call_median``): the prefetch mostly removes the slow rounds.
 """
 
 from __future__ import annotations
@@ -51,9 +58,10 @@ def run_bench(args) -> int:
     import numpy as np
 
     from ..fdem.kernels import leapfrog, tet_forces
-    from ..fdem.kernels_cohesive import merge_active, take_flagged
+    from ..fdem.kernels_cohesive import linear_pair_forces, merge_active, take_flagged
     from ..fdem.kernels_gather import interface_forces_blocks, interface_forces_slots
     from ..fdem.kernels_split import leapfrog_split, tet_forces_split
+    from ..fdem.prefetch import AHEAD
     from ..fdem.scene import load_scene
     from ..fdem.solver import build_stepper
     from .machine import machine_info
@@ -83,11 +91,17 @@ def run_bench(args) -> int:
     frow = np.full(s.n_interfaces, -1, np.int32)  # every slot plain: F is never touched
     no_f, no_d = np.zeros((1, 3, 4)), np.zeros((1, 6), bool)
 
-    def full_law(kernel):
+    def full_law(kernel, *ahead):
         dm, sl, ff = s.dmg.copy(), s.slip.copy(), np.zeros(s.x.shape, order="F")
         return lambda: kernel(s.x, s.iface, active, s.area, s.stiff, s.frame_cs, c.sigma_n,
                               c.tau_1, c.tau_2, c.gc, c.friction, dm, sl, frow, no_f, no_d,
-                              ff, 1.0)
+                              ff, 1.0, *ahead)
+
+    def linear(ahead):
+        pt = st._pairs
+        ff, viol = np.zeros(s.x.shape, order="F"), pt.viol.copy()
+        return lambda: linear_pair_forces(s.x.T, pt.ia, pt.ib, pt.wk, pt.lim, pt.stiff,
+                                          pt.sig_n, pt.tau_min2, ff.T, viol, ahead)
 
     def rows_leapfrog():
         leapfrog(xr, vr, fr, inv_r, dt, 0.0)  # the reference kernel on C-ordered rows
@@ -148,8 +162,16 @@ def run_bench(args) -> int:
             "before_rows": rows_leapfrog,
             "after_split_soa": lambda: leapfrog_split(xs.T, vs.T, fs.T, s.inv_m, dt, 0.0),
         },
+        "prefetch_linear": {
+            "before_ahead_0": linear(0),
+            f"after_ahead_{AHEAD}": linear(AHEAD),
+        },
+        "prefetch_full_law": {
+            "before_ahead_0": full_law(interface_forces_blocks, 0),
+            f"after_ahead_{AHEAD}": full_law(interface_forces_blocks, AHEAD),
+        },
     }
-    best = {ph: {k: np.inf for k in v} for ph, v in variants.items()}
+    rounds = {ph: {k: [] for k in v} for ph, v in variants.items()}
     for v in variants.values():
         for fn in v.values():
             fn()
@@ -159,7 +181,9 @@ def run_bench(args) -> int:
                 t0 = time.perf_counter()
                 for _ in range(args.calls):
                     fn()
-                best[ph][k] = min(best[ph][k], (time.perf_counter() - t0) / args.calls)
+                rounds[ph][k].append((time.perf_counter() - t0) / args.calls)
+    best = {ph: {k: min(t) for k, t in v.items()} for ph, v in rounds.items()}
+    median = {ph: {k: float(np.median(t)) for k, t in v.items()} for ph, v in rounds.items()}
     out = {
         "bench": "kernels",
         "mesh": str(args.mesh),
@@ -168,8 +192,12 @@ def run_bench(args) -> int:
         "advance_steps": args.advance,
         "interfaces_active": int(st._pairs.active.size) if st._pairs is not None else 0,
         "ms_per_call": {ph: {k: 1e3 * t for k, t in v.items()} for ph, v in best.items()},
+        "ms_per_call_median": {ph: {k: 1e3 * t for k, t in v.items()}
+                               for ph, v in median.items()},
         "speedup_before_over_after": {ph: list(v.values())[0] / list(v.values())[1]
                                       for ph, v in best.items()},
+        "speedup_before_over_after_median": {ph: list(v.values())[0] / list(v.values())[1]
+                                             for ph, v in median.items()},
         "load_average_1min": os.getloadavg()[0],
         "machine": machine_info(),
     }

@@ -50,6 +50,7 @@ from numba import njit
 
 from .cohesive_pair import add_pair_force_cm, pair_opening_cm, pressed_intact_stays_elastic
 from .kernels_gather import interface_forces_blocks
+from .prefetch import AHEAD, prefetch_pair_nodes_cm
 
 
 @njit(cache=True, fastmath=True)
@@ -88,7 +89,7 @@ def interface_forces(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2, 
 
 
 @njit(cache=True, fastmath=True)
-def linear_pair_forces(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, f, viol):
+def linear_pair_forces(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, f, viol, ahead=AHEAD):
     """Forces of the intact interfaces that cannot initiate, pair by pair: K Δ.
 
     A pair of an intact interface (D = 0) with K|Δ| ≤ min(σn, τ1, τ2) cannot initiate
@@ -110,6 +111,8 @@ def linear_pair_forces(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, f, viol):
     stiff : (i,) penalty K [Pa/m];  sig_n : σn [Pa];  tau_min2 : min(τ1, τ2)² [Pa²]
     f : (3, n) forces, accumulated [N] (``state.f.T``)
     viol : (i,) uint8, bit k set for pair k out of the linear range (not cleared here)
+    ahead : side B's nodes of interface i + ahead are prefetched while i computes
+        (:mod:`hpcfdem.fdem.prefetch`; 0: none); the result does not depend on it
 
     Returns
     -------
@@ -117,7 +120,11 @@ def linear_pair_forces(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, f, viol):
     """
     e = 0.0
     nv = 0
-    for i in range(ia.shape[0]):
+    m = ia.shape[0]
+    for i in range(m):
+        j = i + ahead
+        if ahead > 0 and j < m and lim[j] >= 0.0:
+            prefetch_pair_nodes_cm(x, f, ib, j)
         lq = lim[i]
         if lq < 0.0:
             continue

@@ -67,6 +67,7 @@ from .cohesive_pair import (
     pressed_intact_stays_elastic,
     shear_frame,
 )
+from .prefetch import AHEAD, prefetch_face_rows, prefetch_pair_nodes_cm, prefetch_read
 
 
 @njit(cache=True, inline="always")
@@ -284,7 +285,7 @@ def _pressed_pairs_slots(x, ia, ib, i, bits, w, K, sig_n, tau_min2, frow, F, dir
 
 @njit(cache=True, fastmath=True)
 def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, frow, F,
-                             direct, f, viol):
+                             direct, f, viol, ahead=AHEAD):
     """:func:`hpcfdem.fdem.kernels_cohesive.linear_pair_forces` on the slots ``slots`` of a
     rank, delivering like :func:`interface_forces_slots` (category 0).
 
@@ -293,7 +294,8 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, 
     [Pa/m], sig_n [Pa], tau_min2 [Pa²]: the normal-based test; frow : (q,) int32 row of
     the slot in F, −1 where all 6 nodes of the slot are direct (the common case: a plain
     scatter, no per-pair test; halves the kernel's time on one rank); F : (r, 3, 4);
-    direct : (q, 6) bool; f : (n, 3) [N]; viol : (q,) uint8 bit masks (set, not cleared).
+    direct : (q, 6) bool; f : (n, 3) [N]; viol : (q,) uint8 bit masks (set, not cleared);
+    ahead : side B's nodes of the slot ``ahead`` positions on are prefetched (0: none).
 
     Returns (elastic energy [J], number of slots flagged).
     """
@@ -305,7 +307,12 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, 
     # kernel without slots: 1.3 ms, interleaved in the same process)
     xt = x.T
     ft = f.T
-    for q in range(slots.shape[0]):
+    m = slots.shape[0]
+    for q in range(m):
+        if ahead > 0 and q + ahead < m:
+            j = slots[q + ahead]
+            if lim[j] >= 0.0:
+                prefetch_pair_nodes_cm(xt, ft, ib, j)
         i = slots[q]
         lq = lim[i]
         if lq < 0.0:
@@ -473,12 +480,20 @@ _ROW = np.arange(_N_IN + _N_OUT, dtype=np.uint64) * np.uint64(_STRIDE)
 
 
 @njit(cache=True)
-def _gather_block(x, iface, slots, q0, nq, area, stiff, dmg, slip, buf):
+def _gather_block(x, iface, slots, q0, nq, area, stiff, dmg, slip, buf, ahead):
     """Copy what the law reads of slots[q0 : q0 + nq] into the columns of buf (_N_IN, B):
     the mid-plane edge vectors e, g (the same sums as ``mid_plane_normal``), the three
-    openings Δ_k = x[b_k] − x[a_k], K, A₀/3, A₀, damage and slip."""
+    openings Δ_k = x[b_k] − x[a_k], K, A₀/3, A₀, damage and slip. The 6 nodes, damage and
+    slip of the slot ``ahead`` positions on (into the next block too) are prefetched: the
+    active subset is sparse, so both sides are gathers."""
     B = _STRIDE
+    m = slots.shape[0]
     for c in range(nq):
+        if ahead > 0 and q0 + c + ahead < m:
+            j = slots[q0 + c + ahead]
+            prefetch_face_rows(x, iface, j, False)
+            prefetch_read(dmg, j, 0)
+            prefetch_read(slip[j], 0, 0)
         i = slots[q0 + c]
         a0, a1, a2 = iface[i, 0], iface[i, 1], iface[i, 2]
         b0, b1, b2 = iface[i, 3], iface[i, 4], iface[i, 5]
@@ -595,10 +610,11 @@ def _law_block(nq, buf, inv_sn, inv_t1, inv_t2, gc, mu_f, sig_n, smin2, tau_min2
 
 
 @njit(cache=True)
-def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, frow, F, direct, f, cat):
+def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, frow, F, direct, f, cat, ahead):
     """Deliver the forces of a computed block in slot order (the serial scatter order),
     store damage and slip; returns the block's (elastic energy, fracture, friction
-    dissipation [J], failed pairs) summed in that order."""
+    dissipation [J], failed pairs) summed in that order. The 6 nodes' f of the slot
+    ``ahead`` positions on in the block are prefetched for writing."""
     B = _STRIDE
     o = _N_IN * B
     e = 0.0
@@ -606,6 +622,8 @@ def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, frow, F, direct, f, cat
     fc = 0.0
     nf = 0.0
     for c in range(nq):
+        if ahead > 0 and c + ahead < nq:
+            prefetch_face_rows(f, iface, slots[q0 + c + ahead], True)
         i = slots[q0 + c]
         plain = frow[i] < 0  # read once per slot (see linear_pair_forces_slots)
         for k in range(3):
@@ -632,11 +650,13 @@ def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, frow, F, direct, f, cat
 
 @njit(cache=True)
 def interface_forces_blocks(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1, tau_2, gc,
-                            mu_f, dmg, slip, frow, F, direct, f, cat):
+                            mu_f, dmg, slip, frow, F, direct, f, cat, ahead=AHEAD):
     """:func:`interface_forces_slots` in blocks of LAW_BLOCK interfaces: gather each
     block's inputs into a dense buffer, run the branch-free law over it (vectorised),
     deliver in slot order. The same arguments and returns; the same forces, damage and
-    slip to round-off (the law without fastmath here; bits of the last place)."""
+    slip to round-off (the law without fastmath here; bits of the last place). ``ahead``:
+    the prefetch distance of the gather and the scatter, in slots (0: none; no effect on
+    the result)."""
     buf = np.empty((_N_IN + _N_OUT) * _STRIDE)
     e_el = 0.0
     d_frac = 0.0
@@ -646,10 +666,10 @@ def interface_forces_blocks(x, iface, slots, area, stiff, frame_cs, sig_n, tau_1
     m = slots.shape[0]
     for q0 in range(0, m, LAW_BLOCK):
         nq = min(LAW_BLOCK, m - q0)
-        _gather_block(x, iface, slots, q0, nq, area, stiff, dmg, slip, buf)
+        _gather_block(x, iface, slots, q0, nq, area, stiff, dmg, slip, buf, ahead)
         _law_block(np.uint64(nq), buf, inv_sn, inv_t1, inv_t2, gc, mu_f, sig_n, smin2, tau_min2)
         e, fr, fc, nf = _scatter_block(iface, slots, q0, nq, buf, dmg, slip, frow, F, direct, f,
-                                       cat)
+                                       cat, ahead)
         e_el += e
         d_frac += fr
         d_fric += fc
