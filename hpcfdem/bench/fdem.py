@@ -127,12 +127,13 @@ def run_bench(args) -> int:
     s = st.state
     s_per_step = wall / n
     fast = _fast_path_share(s, scene.cohesive)
-    from .traffic import step_bytes, triad_bandwidth
+    from .traffic import core_latency_ns, step_bytes, triad_bandwidth
 
     pairs = getattr(st, "_pairs", None)
     traffic = step_bytes(s, 0 if pairs is None else int(pairs.active.size))
     rss_peak = peak_rss_mb()  # before the triad arrays (192 MB) raise it
     triad = triad_bandwidth()
+    chain_ns = core_latency_ns()
     out = {
         "bench": "fdem",
         "mesh": str(args.mesh),
@@ -157,6 +158,7 @@ def run_bench(args) -> int:
         "triad_bandwidth_gb_per_s": triad / 1e9,
         "bandwidth_fraction": traffic["total"] / s_per_step / triad,
         "s_per_step_at_triad_bandwidth": traffic["total"] / triad,
+        "core_latency_ns": chain_ns,
         "disp_at_timing_m": st.disp,
         "platen_force_N": st.f_top,
         "dt_s": st.dt,

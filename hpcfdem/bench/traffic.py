@@ -7,7 +7,14 @@ in the same run.
 Public functions
 ----------------
 triad_bandwidth(n=2**23, repeats=7) -> float      STREAM triad a = b + s·c [bytes/s]
+core_latency_ns(n=2**24, repeats=5) -> float       one dependent multiply-add [ns]
 step_bytes(state, n_active=0) -> dict              modelled bytes per step by phase
+
+The two machine figures tell apart two ways this shared VM slows down: the triad falls
+when other guests load the memory system; the dependent chain, which touches no memory,
+lengthens only when the core's clock falls. On 2026-12-21 the step ran 3–5× its quiet
+time with the triad at 11–15 GB/s (quiet: 26–32 GB/s) while the chain took 2.07–2.11 ns
+per step (~6 cycles at 2.9 GHz): the memory system, not the clock.
 """
 
 from __future__ import annotations
@@ -22,6 +29,29 @@ from numba import njit
 def _triad(a, b, c, s):
     for i in range(a.shape[0]):
         a[i] = b[i] + s * c[i]
+
+
+@njit(cache=True)
+def _chain(n, a, b):
+    x = 1.0
+    for _ in range(n):
+        x = x * a + b  # each step waits for the last: no reassociation without fastmath
+    return x
+
+
+def core_latency_ns(n: int = 2**24, repeats: int = 5) -> float:
+    """Best-of-``repeats`` time of one step of a dependent multiply-add chain [ns]: the
+    core's speed on work that touches no memory (the latency of a multiply then an add,
+    not fused: about 6 cycles on this EPYC, 2.1 ns; it scales with 1/clock)."""
+    _chain(16, 0.5, 0.25)
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        x = _chain(n, 0.5, 0.25)
+        best = min(best, time.perf_counter() - t0)
+    if not np.isfinite(x):  # x → 0.5: keeps the chain's result live
+        raise RuntimeError("core_latency_ns: the chain diverged")
+    return 1e9 * best / n
 
 
 def triad_bandwidth(n: int = 2**23, repeats: int = 7) -> float:

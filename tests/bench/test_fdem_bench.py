@@ -53,5 +53,6 @@ def test_bench_fdem_json_on_the_320_sphere(repo_root, capsys):
     assert len(out["s_per_step_repeats"]) == 2
     assert out["s_per_step"] > 0 and out["finite"]
     assert out["peak_rss_mb"] >= out["baseline_rss_mb"] - 1.0
+    assert out["triad_bandwidth_gb_per_s"] > 0 and np.isfinite(out["core_latency_ns"])
     if sys.platform.startswith("linux"):
         assert out["peak_rss_reset_after_baseline"] is True

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hpcfdem.bench.traffic import _triad, step_bytes, triad_bandwidth
+from hpcfdem.bench.traffic import _chain, _triad, core_latency_ns, step_bytes, triad_bandwidth
 from hpcfdem.fdem.scene import load_scene
 from hpcfdem.fdem.solver import build_stepper
 
@@ -28,3 +28,11 @@ def test_triad_computes_and_reports_a_bandwidth():
     np.testing.assert_array_equal(a, b + 6.0)
     bw = triad_bandwidth(n=2**16, repeats=2)
     assert np.isfinite(bw) and bw > 0
+
+
+def test_core_latency_chain_computes_its_fixed_point():
+    # x ← x/2 + 1/4 from x = 1: x_n = 1/2 + 2^-(n+1), exact in binary, 1/2 in the limit
+    assert _chain(3, 0.5, 0.25) == 0.5 + 2.0**-4
+    assert _chain(2000, 0.5, 0.25) == 0.5
+    ns = core_latency_ns(n=2**12, repeats=2)
+    assert np.isfinite(ns) and ns > 0
