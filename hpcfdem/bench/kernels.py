@@ -97,8 +97,9 @@ def run_bench(args) -> int:
                               c.tau_1, c.tau_2, c.gc, c.friction, dm, sl, frow, no_f, no_d,
                               ff, 1.0, *ahead)
 
+    pt = st._pairs
+
     def linear(ahead):
-        pt = st._pairs
         ff, viol = np.zeros(s.x.shape, order="F"), pt.viol.copy()
         return lambda: linear_pair_forces(s.x.T, pt.ia, pt.ib, pt.wk, pt.lim, pt.stiff,
                                           pt.sig_n, pt.tau_min2, ff.T, viol, ahead)
@@ -107,7 +108,6 @@ def run_bench(args) -> int:
         leapfrog(xr, vr, fr, inv_r, dt, 0.0)  # the reference kernel on C-ordered rows
 
     # hand-over of 8 flagged interfaces (the early crush hands ~8 over in every step)
-    pt = st._pairs
     lim = pt.lim.copy()
     viol = np.zeros_like(pt.viol)
     pick = np.sort(np.random.default_rng(0).choice(np.flatnonzero(lim >= 0.0), 8,

@@ -50,7 +50,7 @@ from numba import njit
 
 from .cohesive_pair import add_pair_force_cm, pair_opening_cm, pressed_intact_stays_elastic
 from .kernels_gather import interface_forces_blocks
-from .prefetch import AHEAD, prefetch_pair_nodes_cm
+from .prefetch import AHEAD, prefetch_linear_side_b
 
 
 @njit(cache=True, fastmath=True)
@@ -123,8 +123,8 @@ def linear_pair_forces(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, f, viol, ahea
     m = ia.shape[0]
     for i in range(m):
         j = i + ahead
-        if ahead > 0 and j < m and lim[j] >= 0.0:
-            prefetch_pair_nodes_cm(x, f, ib, j)
+        if ahead > 0 and j < m:
+            prefetch_linear_side_b(x, f, ib, lim, j)
         lq = lim[i]
         if lq < 0.0:
             continue

@@ -67,7 +67,7 @@ from .cohesive_pair import (
     pressed_intact_stays_elastic,
     shear_frame,
 )
-from .prefetch import AHEAD, prefetch_face_rows, prefetch_pair_nodes_cm, prefetch_read
+from .prefetch import AHEAD, prefetch_face_rows, prefetch_linear_side_b, prefetch_read
 
 
 @njit(cache=True, inline="always")
@@ -310,9 +310,7 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, 
     m = slots.shape[0]
     for q in range(m):
         if ahead > 0 and q + ahead < m:
-            j = slots[q + ahead]
-            if lim[j] >= 0.0:
-                prefetch_pair_nodes_cm(xt, ft, ib, j)
+            prefetch_linear_side_b(xt, ft, ib, lim, slots[q + ahead])
         i = slots[q]
         lq = lim[i]
         if lq < 0.0:

@@ -70,11 +70,14 @@ def prefetch_write(typingctx, arr, i, j):
 
 
 @njit(cache=True, inline="always")
-def prefetch_pair_nodes_cm(x, f, nodes, j):
-    """The nodes nodes[j, 0..2] of component-major (3, n) arrays: x for reading, f for
-    writing (side B of interface j in the linear kernels)."""
+def prefetch_linear_side_b(x, f, ib, lim, j):
+    """Side B's nodes ib[j, 0..2] of interface j in component-major (3, n) arrays, x for
+    reading and f for writing, unless j is active (lim[j] < 0: the linear kernels skip
+    it)."""
+    if lim[j] < 0.0:
+        return
     for k in range(3):
-        b = nodes[j, k]
+        b = ib[j, k]
         prefetch_read(x, 0, b)
         prefetch_read(x, 1, b)
         prefetch_read(x, 2, b)

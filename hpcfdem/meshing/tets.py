@@ -149,7 +149,11 @@ def read_tet_mesh(path: str | Path) -> TetMesh:
     recomputed from the tets (so it is always consistent with them).
     """
     p = Path(path)
-    m = read_mesh_file(p)
+    return _tet_mesh(read_mesh_file(p), p)
+
+
+def _tet_mesh(m, p: Path) -> TetMesh:
+    """The TetMesh of the tetra cells of a meshio.Mesh read from file ``p``."""
     blocks = [c.data for c in m.cells if c.type == "tetra"]
     if not blocks:
         raise MeshError(f"{p}: no tetrahedra in the file (a surface mesh? use mesh_surface)")
@@ -309,7 +313,7 @@ def load_grain_mesh(
     p = Path(path)
     m = read_mesh_file(p)
     if any(c.type == "tetra" for c in m.cells):
-        mesh = read_tet_mesh(p)
+        mesh = _tet_mesh(m, p)  # the file is read once
     else:
         from ..shapes.surface import Surface
 
