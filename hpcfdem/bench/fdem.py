@@ -8,6 +8,11 @@ modelled bytes per step and the fraction of the STREAM triad bandwidth (measured
 same run) the step achieves (:mod:`hpcfdem.bench.traffic`). On a shared
 machine ``cpu_s_per_step`` (process CPU time) and ``load_average_1min`` say how much of
 ``s_per_step`` (wall time, the figure) other jobs took.
+
+Three probes say how fast this machine was in the same minute (:mod:`.traffic`): the
+triad (memory), ``core_latency_ns`` (clock), and the core's throughput: ``core_fma_gflops``
+and ``tet_kernel_l2_ns_per_tet``, the step's tet kernel on an L2-resident slice of the
+grain, to set against ``tet_kernel_ns_per_tet_in_step``.
 """
 
 from __future__ import annotations
@@ -127,13 +132,21 @@ def run_bench(args) -> int:
     s = st.state
     s_per_step = wall / n
     fast = _fast_path_share(s, scene.cohesive)
-    from .traffic import core_latency_ns, step_bytes, triad_bandwidth
+    from .traffic import (
+        cached_tet_ns,
+        core_fma_gflops,
+        core_latency_ns,
+        step_bytes,
+        triad_bandwidth,
+    )
 
     pairs = getattr(st, "_pairs", None)
     traffic = step_bytes(s, 0 if pairs is None else int(pairs.active.size))
     rss_peak = peak_rss_mb()  # before the triad arrays (192 MB) raise it
     triad = triad_bandwidth()
     chain_ns = core_latency_ns()
+    fma = core_fma_gflops()
+    tet_l2 = cached_tet_ns(st) if not s.shared else None
     out = {
         "bench": "fdem",
         "mesh": str(args.mesh),
@@ -159,6 +172,9 @@ def run_bench(args) -> int:
         "bandwidth_fraction": traffic["total"] / s_per_step / triad,
         "s_per_step_at_triad_bandwidth": traffic["total"] / triad,
         "core_latency_ns": chain_ns,
+        "core_fma_gflops": fma,
+        "tet_kernel_l2_ns_per_tet": tet_l2,
+        "tet_kernel_ns_per_tet_in_step": phases["tets"] / s.n_tets * 1e9,
         "disp_at_timing_m": st.disp,
         "platen_force_N": st.f_top,
         "dt_s": st.dt,

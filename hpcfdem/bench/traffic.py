@@ -8,6 +8,8 @@ Public functions
 ----------------
 triad_bandwidth(n=2**23, repeats=7) -> float      STREAM triad a = b + s·c [bytes/s]
 core_latency_ns(n=2**24, repeats=5) -> float       one dependent multiply-add [ns]
+core_fma_gflops(reps=20000, repeats=5) -> float    vectorised multiply-adds in L1 [GFLOP/s]
+cached_tet_ns(stepper, nt=1021, repeats=7) -> float the step's tet kernel in L2 [ns/tet]
 step_bytes(state, n_active=0) -> dict              modelled bytes per step by phase
 
 The two machine figures tell apart two ways this shared VM slows down: the triad falls
@@ -15,6 +17,13 @@ when other guests load the memory system; the dependent chain, which touches no 
 lengthens only when the core's clock falls. On 2026-12-21 the step ran 3–5× its quiet
 time with the triad at 11–15 GB/s (quiet: 26–32 GB/s) while the chain took 2.07–2.11 ns
 per step (~6 cycles at 2.9 GHz): the memory system, not the clock.
+
+The chain does not see a third way: a core whose throughput is shared (another guest on
+the same physical core). The vectorised FMA loop and the step's own tet kernel on an
+L2-resident slice of the grain do. On 2026-12-21 18:25, with the chain at 2.0 ns and the
+FMA loop at 34–36 GFLOP/s (peak 46), the tet kernel took 17–19 ns per tet on 1 021
+L2-resident tets and 20–30 ns per tet on the whole mesh, against 11 ns per tet for the
+whole 42 377-tet mesh on the quiet host of 2026-12-12 (0.46 ms).
 """
 
 from __future__ import annotations
@@ -49,6 +58,73 @@ def core_latency_ns(n: int = 2**24, repeats: int = 5) -> float:
         t0 = time.perf_counter()
         _chain(n, 0.5, 0.25)
         best = min(best, time.perf_counter() - t0)
+    return 1e9 * best / n
+
+
+@njit(cache=True, fastmath=True)
+def _fma_lanes(reps, y, a, b):
+    for _ in range(reps):
+        for i in range(y.shape[0]):
+            v = y[i]
+            for _ in range(16):  # a constant trip count: unrolled, 16 dependent steps
+                v = v * a + b
+            y[i] = v
+    return y[0]
+
+
+def core_fma_gflops(reps: int = 20000, repeats: int = 5) -> float:
+    """Best-of-``repeats`` rate of 512 independent chains of 16 multiply-adds each, over an
+    L1-resident array the loop vectorises [GFLOP/s, 2 flops per multiply-add]: the core's
+    arithmetic throughput, which an SMT sibling busy with another guest would share (the
+    peak here: 2 FMA pipes × 4 doubles × 2 flops per cycle, 46 GFLOP/s at 2.9 GHz)."""
+    y = np.ones(512)
+    _fma_lanes(1, y, 0.5, 0.25)
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        _fma_lanes(reps, y, 0.5, 0.25)
+        best = min(best, time.perf_counter() - t0)
+    return 2.0 * 16 * 512 * reps / best / 1e9
+
+
+def cached_tet_slice(stepper, nt: int = 1021) -> tuple:
+    """The arguments of :func:`hpcfdem.fdem.kernels_split.tet_forces_split` for the first
+    ``nt`` tets of a split-mesh Stepper's state, copied into compact arrays (vertex-major
+    over the slice: node j·nt + k is vertex j of tet k): about 0.4 MB for 1 021 tets,
+    resident in this core's L2.
+
+    ``nt`` should not be a power of two: the kernel's 46 streams are then multiples of
+    4 KB apart, fall into the same L1 sets and alias each other's stores (measured
+    2026-12-21: 48–50 ns per tet at 1 024, 4 096 and 16 384 tets, 17–19 ns at 1 021, 4 093
+    and 16 381, 20–30 ns on the whole 42 377-tet mesh)."""
+    s = stepper.state
+    t = s.n_tets
+    nt = min(nt, t)
+    cols = (np.arange(4)[:, None] * t + np.arange(nt)[None, :]).ravel()
+    x = np.ascontiguousarray(s.x.T[:, cols])
+    v = np.ascontiguousarray(s.v.T[:, cols])
+    f = np.zeros_like(x)
+    bmat = np.ascontiguousarray(s.bmat.T[:, :nt])
+    vol = np.ascontiguousarray(s.vol[:nt])
+    return x, v, bmat, vol, stepper.lam, stepper.mu, stepper.beta, f
+
+
+def cached_tet_ns(stepper, nt: int = 1021, repeats: int = 7) -> float:
+    """Best-of-``repeats`` time per tet of the step's tet kernel on an L2-resident slice of
+    the grain (:func:`cached_tet_slice`) [ns/tet]: the step's own arithmetic at this
+    core's current speed, with no memory traffic beyond the core's caches."""
+    from ..fdem.kernels_split import tet_forces_split
+
+    args = cached_tet_slice(stepper, nt)
+    n = args[3].shape[0]
+    calls = max(1, 2_000_000 // n)
+    tet_forces_split(*args)
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            tet_forces_split(*args)
+        best = min(best, (time.perf_counter() - t0) / calls)
     return 1e9 * best / n
 
 

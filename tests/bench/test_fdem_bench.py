@@ -54,5 +54,7 @@ def test_bench_fdem_json_on_the_320_sphere(repo_root, capsys):
     assert out["s_per_step"] > 0 and out["finite"]
     assert out["peak_rss_mb"] >= out["baseline_rss_mb"] - 1.0
     assert out["triad_bandwidth_gb_per_s"] > 0 and np.isfinite(out["core_latency_ns"])
+    assert out["core_fma_gflops"] > 0 and out["tet_kernel_l2_ns_per_tet"] > 0
+    assert out["tet_kernel_ns_per_tet_in_step"] > 0
     if sys.platform.startswith("linux"):
         assert out["peak_rss_reset_after_baseline"] is True
