@@ -18,12 +18,14 @@ lengthens only when the core's clock falls. On 2026-12-21 the step ran 3–5× i
 time with the triad at 11–15 GB/s (quiet: 26–32 GB/s) while the chain took 2.07–2.11 ns
 per step (~6 cycles at 2.9 GHz): the memory system, not the clock.
 
-The chain does not see a third way: a core whose throughput is shared (another guest on
-the same physical core). The vectorised FMA loop and the step's own tet kernel on an
-L2-resident slice of the grain do. On 2026-12-21 18:25, with the chain at 2.0 ns and the
-FMA loop at 34–36 GFLOP/s (peak 46), the tet kernel took 17–19 ns per tet on 1 021
-L2-resident tets and 20–30 ns per tet on the whole mesh, against 11 ns per tet for the
-whole 42 377-tet mesh on the quiet host of 2026-12-12 (0.46 ms).
+The chain does not see a third way: a core that runs the step's arithmetic slower at the
+same clock (another guest on the same physical core, for one). The vectorised FMA loop
+and the step's own tet kernel on an L2-resident slice of the grain measure it. On
+2026-12-21 18:25, with the chain at 2.0 ns and the FMA loop at 31–36 GFLOP/s (peak 46),
+the tet kernel took 17–19 ns per tet on 1 021 L2-resident tets and 20–30 ns per tet on
+the whole mesh. On the quiet host of 2026-12-12 it took 11 ns per tet on the whole
+42 377-tet mesh (0.46 ms), memory traffic included, so the core itself ran this
+arithmetic at least 1.6× slower today.
 """
 
 from __future__ import annotations
