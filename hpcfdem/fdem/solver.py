@@ -17,7 +17,8 @@ Public
 prepare_mesh(scene, mesh=None) -> TetMesh        normalised, Morton-ordered grain
 Stepper(state, scene)                            the phases, the ledger, the platens
 CrushResult                                      what a run returns
-run(stepper, max_steps=None, hooks=()) -> CrushResult
+run(stepper, max_steps=None, hooks=()) -> CrushResult   (summary["phase_s"]: s per phase)
+start_phase_timers(stepper) -> bool               per-phase wall clocks on, from zero
 crush(scene, mesh=None, hooks=(), max_steps=None) -> CrushResult   the one-call API
 """
 
@@ -538,6 +539,7 @@ def run(stepper: Stepper, max_steps: int | None = None, hooks=()) -> CrushResult
     n_peak = 0
     for h in hooks:
         getattr(h, "on_start", lambda s: None)(stepper)
+    was_timing = start_phase_timers(stepper)
     t0 = time.perf_counter()
     n_done = 0
     for n in range(n_max):
@@ -565,6 +567,7 @@ def run(stepper: Stepper, max_steps: int | None = None, hooks=()) -> CrushResult
                 and stepper.f_top < p.stop_force_fraction * f_peak):
             break
     wall = time.perf_counter() - t0
+    stepper.timing = was_timing
     disp, ftop, fbot = disp[:n_done], ftop[:n_done], fbot[:n_done]
     st = stepper.state
     res = crush_result(
@@ -572,10 +575,22 @@ def run(stepper: Stepper, max_steps: int | None = None, hooks=()) -> CrushResult
         counts=(st.n_tets, st.n_interfaces, st.n_nodes), iface_tets=st.iface_tets,
         dmg=st.dmg.copy(), vol=st.vol, von_mises_peak=stepper.von_mises(x_peak),
         ledger=stepper.ledger, state_bytes_total=state_bytes(st), stiff=st.stiff,
+        extra={"phase_s": dict(stepper.timers)},
     )
     for h in hooks:
         getattr(h, "on_end", lambda s, r: None)(stepper, res)
     return res
+
+
+def start_phase_timers(stepper) -> bool:
+    """Switch on the stepper's per-phase wall clocks from zero for a run (a few clock
+    reads per step: ~1 µs against a step of 0.1–20 ms); returns the previous setting."""
+    was = stepper.timing
+    stepper.timing = True
+    stepper.clock = time.perf_counter
+    for k in stepper.timers:
+        stepper.timers[k] = 0.0
+    return was
 
 
 def crush_result(stepper, disp, ftop, fbot, rec, n_done, wall, *, counts, iface_tets, dmg,
@@ -593,7 +608,9 @@ def crush_result(stepper, disp, ftop, fbot, rec, n_done, wall, *, counts, iface_
     von_mises_peak : (t,) von Mises stress at the peak [Pa]
     ledger : the (global) EnergyLedger; state_bytes_total : memory of the state [bytes]
     stiff : penalty stiffnesses [Pa/m] (or their [min, max]) for the cohesive-law summary
-    extra : more summary keys (e.g. ranks and halo bytes of a parallel run)
+    extra : more summary keys: ``phase_s``, the wall time of each phase of the step [s]
+        (serial: tets, interfaces, platens, contact, integrate; parallel: the slowest
+        rank's time in each of its phases), and e.g. ranks and halo bytes of a parallel run
     """
     sc = stepper.scene
     n_tets, n_ifaces, n_nodes = counts

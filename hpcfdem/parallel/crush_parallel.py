@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ..fdem.energy import EnergyLedger
-from ..fdem.solver import crush_result, prepare_mesh
+from ..fdem.solver import crush_result, prepare_mesh, start_phase_timers
 from ..fdem.state import build_state, state_bytes
 from ..meshing.cohesive import split_for_cohesion, split_tets
 from .dd_stepper import ParallelStepper
@@ -128,6 +128,7 @@ def run_parallel(stepper: ParallelStepper, max_steps: int | None = None, hooks=(
     x_peak = stepper.state.x.copy()
     f_peak = -1.0
     n_peak = 0
+    was_timing = start_phase_timers(stepper)
     comm.Barrier()
     t0 = time.perf_counter()
     n_done = 0
@@ -157,6 +158,8 @@ def run_parallel(stepper: ParallelStepper, max_steps: int | None = None, hooks=(
                 and stepper.f_top < p.stop_force_fraction * f_peak):
             break
     wall = comm.allreduce(time.perf_counter() - t0, op=_op("MAX"))
+    stepper.timing = was_timing
+    phases = comm.gather(dict(stepper.timers), root=0)
     disp, ftop, fbot = disp[:n_done], ftop[:n_done], fbot[:n_done]
     led = stepper.global_ledger()
     st = stepper.state
@@ -177,7 +180,8 @@ def run_parallel(stepper: ParallelStepper, max_steps: int | None = None, hooks=(
         counts=(d.n_tets, d.n_interfaces, d.n_nodes), iface_tets=d.iface_tets_global,
         dmg=dmg, vol=vol, von_mises_peak=vm, ledger=led, state_bytes_total=sum(sbytes),
         stiff=stiff,
-        extra={"ranks": comm.Get_size(), "halo_bytes_per_step": int(sum(halo)),
+        extra={"phase_s": {k: max(ph[k] for ph in phases) for k in phases[0]},
+               "ranks": comm.Get_size(), "halo_bytes_per_step": int(sum(halo)),
                "contact_bytes_sent": int(sum(contact_bytes))},
     )
 

@@ -130,3 +130,21 @@ def test_damage_edited_between_steps_is_taken_after_reset_interfaces(mesh):
     st.reset_interfaces()
     st.step()
     assert i in st._pairs.active and st._pairs.lim[i] < 0
+
+
+def test_run_reports_phase_times_and_timing_changes_no_result(mesh):
+    # run() times each phase (the timed branch of Stepper.step); the same steps taken
+    # untimed must give the same doubles, and the phases lie inside the run's wall time
+    sc = load_scene(None, ["platens.max_displacement=1e-6"])
+    timed = build_stepper(sc, mesh)
+    r = run(timed)
+    assert timed.timing is False  # run() restores the setting it found
+    plain = build_stepper(sc, mesh)
+    for _ in range(r.summary["steps"]):
+        plain.step()
+    np.testing.assert_array_equal(plain.state.x, timed.state.x)
+    np.testing.assert_array_equal(plain.state.dmg, timed.state.dmg)
+    ph = r.summary["phase_s"]
+    assert set(ph) == {"tets", "interfaces", "platens", "contact", "integrate"}
+    assert all(v >= 0.0 for v in ph.values()) and ph["tets"] > 0 and ph["interfaces"] > 0
+    assert sum(ph.values()) <= r.summary["wall_s"]

@@ -86,6 +86,11 @@ def test_two_ranks_equal_one_rank_through_fracture(comm, repo_root):
         assert two.summary[k] == pytest.approx(serial.summary[k], rel=1e-10), k
     assert two.summary["dt_constraint"] == serial.summary["dt_constraint"]
     assert two.summary["cohesive_law"] == serial.summary["cohesive_law"]
+    # where each run's time went: the serial phases, and per phase the slowest rank's time
+    assert set(serial.summary["phase_s"]) == {"tets", "interfaces", "platens", "contact",
+                                              "integrate"}
+    assert {"interior", "halo_wait", "gather", "integrate"} <= set(two.summary["phase_s"])
+    assert two.summary["phase_s"]["interior"] > 0
 
 
 def test_two_ranks_equal_one_rank_real_grain_through_fracture(comm, repo_root):
