@@ -53,7 +53,7 @@ from .kernels_gather import interface_forces_blocks
 from .prefetch import AHEAD, prefetch_linear_side_b
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True)
 def interface_forces(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2, gc,
                      mu_f, dmg, slip, f):
     """Cohesive forces of the interfaces ``ids``, added into f; damage updated in place.

@@ -582,11 +582,11 @@ def _law_block(nq, buf, inv_sn, inv_t1, inv_t2, gc, mu_f, sig_n, smin2, tau_min2
         inv = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
         nx, ny, nz = nx * inv, ny * inv, nz * inv
         use_x = abs(nx) < 0.99
-        ix = 1.0 / math.sqrt(1.0 - nx * nx)
-        iz = 1.0 / math.sqrt(1.0 - nz * nz)
-        t1x = (1.0 - nx * nx) * ix if use_x else -nz * nx * iz
-        t1y = -nx * ny * ix if use_x else -nz * ny * iz
-        t1z = -nx * nz * ix if use_x else (1.0 - nz * nz) * iz
+        # the root of the branch taken only (the same doubles as computing both)
+        iq = 1.0 / math.sqrt(1.0 - nx * nx if use_x else 1.0 - nz * nz)
+        t1x = (1.0 - nx * nx) * iq if use_x else -nz * nx * iq
+        t1y = -nx * ny * iq if use_x else -nz * ny * iq
+        t1z = -nx * nz * iq if use_x else (1.0 - nz * nz) * iq
         t2x = ny * t1z - nz * t1y
         t2y = nz * t1x - nx * t1z
         t2z = nx * t1y - ny * t1x

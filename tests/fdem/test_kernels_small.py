@@ -121,3 +121,33 @@ def test_fragments_split_where_interfaces_failed():
     assert lab[0] == lab[1] and lab[2] == lab[3] and lab[0] != lab[2]
     assert lab[2] == 0  # the larger fragment first
     assert fragment_volumes(lab, vol).tolist() == [4.0, 2.0]
+
+
+def test_damage_is_the_bilinear_softening_within_a_few_ulps():
+    # D = δmf (δm − δm0) / (δm (δmf − δm0)), δm0 = δm / r, δmf = 2 G_c / (K δm0), evaluated
+    # exactly (fractions) from the doubles the kernel forms: the z = 0 face has the frame
+    # n = z, t1 = x, t2 = y exactly, and pair 0 sits at the origin, so its (δn, δ1, δ2)
+    # are the opening's components (the other pairs' openings are rounded by x_a + Δ)
+    import math
+    from fractions import Fraction as Fr
+
+    rng = np.random.default_rng(7)
+    worst = 0.0
+    for _ in range(200):
+        direction = rng.normal(size=3)
+        direction[2] = abs(direction[2])  # opening or shear, never pressed
+        direction /= np.linalg.norm(direction)
+        d1, d2, dn = direction * np.exp(rng.uniform(np.log(3e-9), np.log(7e-6)))
+        # r as the kernel forms it (inverse strengths, then the largest ratio times K)
+        r = max(dn * (1.0 / SN), abs(d1) * (1.0 / T1), abs(d2) * (1.0 / T2)) * K
+        if r <= 1.0:
+            continue
+        dmg = np.zeros((1, 3))
+        _call(*_one_interface(np.array([d1, d2, dn])), dmg)
+        sq = dn * dn + d1 * d1 + d2 * d2
+        dm = Fr(sq)  # δm² exactly; δm itself cancels out of the definition
+        rr, kk, g = Fr(r), Fr(K), Fr(GC)
+        # δm0 = δm/r, δmf = 2 g r/(K δm): D = 2 g r (r − 1)/(2 g r² − K δm²)
+        exact = min(2 * g * rr * (rr - 1) / (2 * g * rr * rr - kk * dm), Fr(1))
+        worst = max(worst, abs(dmg[0, 0] - float(exact)) / math.ulp(float(exact)))
+    assert worst <= 4.0
