@@ -42,6 +42,16 @@ def _triad(a, b, c, s):
         a[i] = b[i] + s * c[i]
 
 
+def _best_time(fn, repeats: int) -> float:
+    """The fastest of ``repeats`` calls of ``fn()`` [s] (the caller warms it up)."""
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
 @njit(cache=True)
 def _chain(n, a, b):
     x = 1.0
@@ -55,12 +65,7 @@ def core_latency_ns(n: int = 2**24, repeats: int = 5) -> float:
     core's speed on work that touches no memory (the latency of a multiply then an add,
     not fused: about 6 cycles on this EPYC, 2.1 ns; it scales with 1/clock)."""
     _chain(16, 0.5, 0.25)
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        _chain(n, 0.5, 0.25)
-        best = min(best, time.perf_counter() - t0)
-    return 1e9 * best / n
+    return 1e9 * _best_time(lambda: _chain(n, 0.5, 0.25), repeats) / n
 
 
 @njit(cache=True, fastmath=True)
@@ -81,12 +86,8 @@ def core_fma_gflops(reps: int = 20000, repeats: int = 5) -> float:
     peak here: 2 FMA pipes × 4 doubles × 2 flops per cycle, 46 GFLOP/s at 2.9 GHz)."""
     y = np.ones(512)
     _fma_lanes(1, y, 0.5, 0.25)
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        _fma_lanes(reps, y, 0.5, 0.25)
-        best = min(best, time.perf_counter() - t0)
-    return 2.0 * 16 * 512 * reps / best / 1e9
+    return 2.0 * 16 * 512 * reps / _best_time(lambda: _fma_lanes(reps, y, 0.5, 0.25),
+                                              repeats) / 1e9
 
 
 def cached_tet_slice(stepper, nt: int = 1021) -> tuple:
@@ -121,13 +122,12 @@ def cached_tet_ns(stepper, nt: int = 1021, repeats: int = 7) -> float:
     n = args[3].shape[0]
     calls = max(1, 2_000_000 // n)
     tet_forces_split(*args)
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+
+    def block():
         for _ in range(calls):
             tet_forces_split(*args)
-        best = min(best, (time.perf_counter() - t0) / calls)
-    return 1e9 * best / n
+
+    return 1e9 * _best_time(block, repeats) / calls / n
 
 
 def triad_bandwidth(n: int = 2**23, repeats: int = 7) -> float:
@@ -141,12 +141,7 @@ def triad_bandwidth(n: int = 2**23, repeats: int = 7) -> float:
     b = np.ones(n)
     c = np.full(n, 2.0)
     _triad(a, b, c, 3.0)
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        _triad(a, b, c, 3.0)
-        best = min(best, time.perf_counter() - t0)
-    return 24.0 * n / best
+    return 24.0 * n / _best_time(lambda: _triad(a, b, c, 3.0), repeats)
 
 
 def step_bytes(state, n_active: int = 0) -> dict:

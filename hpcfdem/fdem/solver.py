@@ -18,13 +18,15 @@ prepare_mesh(scene, mesh=None) -> TetMesh        normalised, Morton-ordered grai
 Stepper(state, scene)                            the phases, the ledger, the platens
 CrushResult                                      what a run returns
 run(stepper, max_steps=None, hooks=()) -> CrushResult   (summary["phase_s"]: s per phase)
-start_phase_timers(stepper) -> bool               per-phase wall clocks on, from zero
+run_steps(stepper, max_steps, ledger, on_record, barrier=None) -> StepHistory   the loop
+phase_timers(stepper)                            with-block: per-phase wall clocks on
 crush(scene, mesh=None, hooks=(), max_steps=None) -> CrushResult   the one-call API
 """
 
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -409,17 +411,9 @@ class Stepper:
         self.disp = self.z_top0 - s.z_top
 
     def step(self) -> None:
-        """One full step: every phase in order (force at the current platen position)."""
-        if not self.timing:
-            self.tet_phase()
-            self.interface_phase()
-            self.platen_phase()
-            self.contact_phase()
-            apply_relative_damping(self)  # nothing unless damping.relative_ratio > 0
-            self.integrate()
-            return
-        t = self.timers
-        clk = self.clock
+        """One full step: every phase in order (force at the current platen position);
+        with ``timing`` the wall (or ``clock``) time of each phase is added to ``timers``."""
+        clk = self.clock if self.timing else _no_clock
         t0 = clk()
         self.tet_phase()
         t1 = clk()
@@ -428,15 +422,17 @@ class Stepper:
         self.platen_phase()
         t3 = clk()
         self.contact_phase()
-        apply_relative_damping(self)
+        apply_relative_damping(self)  # nothing unless damping.relative_ratio > 0
         t4 = clk()
         self.integrate()
-        t5 = clk()
-        t["tets"] += t1 - t0
-        t["interfaces"] += t2 - t1
-        t["platens"] += t3 - t2
-        t["contact"] += t4 - t3
-        t["integrate"] += t5 - t4
+        if self.timing:
+            t5 = clk()
+            t = self.timers
+            t["tets"] += t1 - t0
+            t["interfaces"] += t2 - t1
+            t["platens"] += t3 - t2
+            t["contact"] += t4 - t3
+            t["integrate"] += t5 - t4
 
     def check(self) -> None:
         """Stop with SimulationError on NaN, an inverted tet or an energy blow-up."""
@@ -516,12 +512,28 @@ def initial_stiffness(disp: np.ndarray, force: np.ndarray, lo: float = 0.1,
     return k if k > 0 else secant
 
 
-def run(stepper: Stepper, max_steps: int | None = None, hooks=()) -> CrushResult:
-    """Run the time loop to the scene's stop criterion (or ``max_steps``).
+@dataclass
+class StepHistory:
+    """What the time loop keeps: per step (n_done,) platen travel [m] and forces [N], the
+    record-step history ``rec`` (lists per key), x at the peak, the loop's wall time [s]
+    on this process and the wall seconds per phase (``phase_s``)."""
 
-    Hooks: objects with optional ``on_start(stepper)``, ``on_record(stepper)`` (every
-    ``output.record_every`` steps) and ``on_end(stepper, result)``.
-    """
+    disp: np.ndarray
+    ftop: np.ndarray
+    fbot: np.ndarray
+    rec: dict
+    x_peak: np.ndarray
+    n_done: int
+    wall: float
+    phase_s: dict
+
+
+def run_steps(stepper, max_steps: int | None, ledger, on_record, barrier=None) -> StepHistory:
+    """The time loop of one run, serial or over ranks: step to the scene's stop criterion
+    (or ``max_steps``), keep the force curve, and at every ``output.record_every`` steps
+    check the state, record ``ledger()`` (an EnergyLedger) and call ``on_record()``.
+    ``barrier`` (a callable) runs before the clock starts. Phase timers are on for the
+    loop (:func:`phase_timers`)."""
     sc = stepper.scene
     p = sc.platens
     n_max = int(np.ceil(p.max_displacement / stepper.d_step)) + 1
@@ -537,60 +549,84 @@ def run(stepper: Stepper, max_steps: int | None = None, hooks=()) -> CrushResult
     x_peak = stepper.state.x.copy()
     f_peak = -1.0
     n_peak = 0
+    with phase_timers(stepper) as timers:
+        if barrier is not None:
+            barrier()
+        t0 = time.perf_counter()
+        n_done = 0
+        for n in range(n_max):
+            d_now = stepper.disp
+            stepper.step()
+            disp[n] = d_now
+            ftop[n] = stepper.f_top
+            fbot[n] = stepper.f_bot
+            n_done = n + 1
+            if stepper.f_top > f_peak:
+                f_peak = stepper.f_top
+                n_peak = n
+                if n % every == 0 or n < every:
+                    x_peak[:] = stepper.state.x
+            if n % every == 0 or n == n_max - 1:
+                stepper.check()
+                rec["step"].append(n)
+                rec["disp_m"].append(d_now)
+                rec["n_failed_pairs"].append(stepper.failed_pairs)
+                for k, val in ledger().as_dict().items():
+                    rec[k].append(val)
+                on_record()
+            if (p.stop_force_fraction > 0 and f_peak > 0 and n > n_peak
+                    and stepper.f_top < p.stop_force_fraction * f_peak):
+                break
+        wall = time.perf_counter() - t0
+    return StepHistory(disp[:n_done], ftop[:n_done], fbot[:n_done], rec, x_peak, n_done, wall,
+                       dict(timers))
+
+
+def run(stepper: Stepper, max_steps: int | None = None, hooks=()) -> CrushResult:
+    """Run the time loop to the scene's stop criterion (or ``max_steps``).
+
+    Hooks: objects with optional ``on_start(stepper)``, ``on_record(stepper)`` (every
+    ``output.record_every`` steps) and ``on_end(stepper, result)``.
+    """
     for h in hooks:
         getattr(h, "on_start", lambda s: None)(stepper)
-    was_timing = start_phase_timers(stepper)
-    t0 = time.perf_counter()
-    n_done = 0
-    for n in range(n_max):
-        d_now = stepper.disp
-        stepper.step()
-        disp[n] = d_now
-        ftop[n] = stepper.f_top
-        fbot[n] = stepper.f_bot
-        n_done = n + 1
-        if stepper.f_top > f_peak:
-            f_peak = stepper.f_top
-            n_peak = n
-            if n % every == 0 or n < every:
-                x_peak[:] = stepper.state.x
-        if n % every == 0 or n == n_max - 1:
-            stepper.check()
-            rec["step"].append(n)
-            rec["disp_m"].append(d_now)
-            rec["n_failed_pairs"].append(stepper.failed_pairs)
-            for k, val in stepper.ledger.as_dict().items():
-                rec[k].append(val)
-            for h in hooks:
-                getattr(h, "on_record", lambda s: None)(stepper)
-        if (p.stop_force_fraction > 0 and f_peak > 0 and n > n_peak
-                and stepper.f_top < p.stop_force_fraction * f_peak):
-            break
-    wall = time.perf_counter() - t0
-    stepper.timing = was_timing
-    disp, ftop, fbot = disp[:n_done], ftop[:n_done], fbot[:n_done]
+
+    def on_record():
+        for h in hooks:
+            getattr(h, "on_record", lambda s: None)(stepper)
+
+    hist = run_steps(stepper, max_steps, lambda: stepper.ledger, on_record)
     st = stepper.state
     res = crush_result(
-        stepper, disp, ftop, fbot, rec, n_done, wall,
+        stepper, hist.disp, hist.ftop, hist.fbot, hist.rec, hist.n_done, hist.wall,
         counts=(st.n_tets, st.n_interfaces, st.n_nodes), iface_tets=st.iface_tets,
-        dmg=st.dmg.copy(), vol=st.vol, von_mises_peak=stepper.von_mises(x_peak),
+        dmg=st.dmg.copy(), vol=st.vol, von_mises_peak=stepper.von_mises(hist.x_peak),
         ledger=stepper.ledger, state_bytes_total=state_bytes(st), stiff=st.stiff,
-        extra={"phase_s": dict(stepper.timers)},
+        extra={"phase_s": hist.phase_s},
     )
     for h in hooks:
         getattr(h, "on_end", lambda s, r: None)(stepper, res)
     return res
 
 
-def start_phase_timers(stepper) -> bool:
-    """Switch on the stepper's per-phase wall clocks from zero for a run (a few clock
-    reads per step: ~1 µs against a step of 0.1–20 ms); returns the previous setting."""
-    was = stepper.timing
+def _no_clock() -> float:
+    return 0.0
+
+
+@contextmanager
+def phase_timers(stepper):
+    """Per-phase wall clocks of ``stepper`` on, from zero, for the ``with`` block (a few
+    clock reads per step: ~1 µs against a step of 0.1–20 ms); ``timing`` and ``clock``
+    are restored after it, on an error too. Yields ``stepper.timers``."""
+    was = stepper.timing, stepper.clock
     stepper.timing = True
     stepper.clock = time.perf_counter
     for k in stepper.timers:
         stepper.timers[k] = 0.0
-    return was
+    try:
+        yield stepper.timers
+    finally:
+        stepper.timing, stepper.clock = was
 
 
 def crush_result(stepper, disp, ftop, fbot, rec, n_done, wall, *, counts, iface_tets, dmg,

@@ -29,13 +29,11 @@ crush_cli(args) -> int                     ``mpiexec -n N hpcfdem crush SCENE --
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
 
-from ..fdem.energy import EnergyLedger
-from ..fdem.solver import crush_result, prepare_mesh, start_phase_timers
+from ..fdem.solver import crush_result, prepare_mesh, run_steps
 from ..fdem.state import build_state, state_bytes
 from ..meshing.cohesive import split_for_cohesion, split_tets
 from .dd_stepper import ParallelStepper
@@ -113,59 +111,19 @@ def run_parallel(stepper: ParallelStepper, max_steps: int | None = None, hooks=(
     """
     comm = stepper.comm
     rank = comm.Get_rank()
-    sc = stepper.scene
-    p = sc.platens
-    n_max = int(np.ceil(p.max_displacement / stepper.d_step)) + 1
-    if max_steps is not None:
-        n_max = min(n_max, int(max_steps))
-    every = sc.output.record_every
-    disp = np.zeros(n_max)
-    ftop = np.zeros(n_max)
-    fbot = np.zeros(n_max)
-    rec: dict[str, list] = {"step": [], "disp_m": [], "n_failed_pairs": []}
-    for k in EnergyLedger().as_dict():
-        rec[k] = []
-    x_peak = stepper.state.x.copy()
-    f_peak = -1.0
-    n_peak = 0
-    was_timing = start_phase_timers(stepper)
-    comm.Barrier()
-    t0 = time.perf_counter()
-    n_done = 0
-    for n in range(n_max):
-        d_now = stepper.disp
-        stepper.step()
-        disp[n] = d_now
-        ftop[n] = stepper.f_top
-        fbot[n] = stepper.f_bot
-        n_done = n + 1
-        if stepper.f_top > f_peak:
-            f_peak = stepper.f_top
-            n_peak = n
-            if n % every == 0 or n < every:
-                x_peak[:] = stepper.state.x
-        if n % every == 0 or n == n_max - 1:
-            stepper.check()
-            led = stepper.global_ledger()
-            rec["step"].append(n)
-            rec["disp_m"].append(d_now)
-            rec["n_failed_pairs"].append(stepper.failed_pairs)
-            for k, val in led.as_dict().items():
-                rec[k].append(val)
-            for h in hooks:
-                h.on_record(stepper)
-        if (p.stop_force_fraction > 0 and f_peak > 0 and n > n_peak
-                and stepper.f_top < p.stop_force_fraction * f_peak):
-            break
-    wall = comm.allreduce(time.perf_counter() - t0, op=_op("MAX"))
-    stepper.timing = was_timing
-    phases = comm.gather(dict(stepper.timers), root=0)
-    disp, ftop, fbot = disp[:n_done], ftop[:n_done], fbot[:n_done]
+
+    def on_record():
+        for h in hooks:
+            h.on_record(stepper)
+
+    hist = run_steps(stepper, max_steps, stepper.global_ledger, on_record, comm.Barrier)
+    wall = comm.allreduce(hist.wall, op=_op("MAX"))
+    phases = comm.gather(hist.phase_s, root=0)
     led = stepper.global_ledger()
     st = stepper.state
     dmg = stepper.gather_damage()
     vol = stepper.gather_tets(st.vol)
-    vm = stepper.gather_tets(stepper.von_mises(x_peak))
+    vm = stepper.gather_tets(stepper.von_mises(hist.x_peak))
     halo = comm.gather(stepper.halo_bytes_per_step, root=0)
     sbytes = comm.gather(state_bytes(st), root=0)
     contact_bytes = comm.gather(stepper.contact_bytes, root=0)
@@ -176,7 +134,7 @@ def run_parallel(stepper: ParallelStepper, max_steps: int | None = None, hooks=(
     d = stepper.dom
     stiff = np.array([k_lo, k_hi]) if d.n_interfaces else np.zeros(0)
     return crush_result(
-        stepper, disp, ftop, fbot, rec, n_done, wall,
+        stepper, hist.disp, hist.ftop, hist.fbot, hist.rec, hist.n_done, wall,
         counts=(d.n_tets, d.n_interfaces, d.n_nodes), iface_tets=d.iface_tets_global,
         dmg=dmg, vol=vol, von_mises_peak=vm, ledger=led, state_bytes_total=sum(sbytes),
         stiff=stiff,
@@ -184,6 +142,7 @@ def run_parallel(stepper: ParallelStepper, max_steps: int | None = None, hooks=(
                "ranks": comm.Get_size(), "halo_bytes_per_step": int(sum(halo)),
                "contact_bytes_sent": int(sum(contact_bytes))},
     )
+
 
 def _op(name: str):
     from mpi4py import MPI

@@ -145,9 +145,9 @@ def test_damage_is_the_bilinear_softening_within_a_few_ulps():
         dmg = np.zeros((1, 3))
         _call(*_one_interface(np.array([d1, d2, dn])), dmg)
         sq = dn * dn + d1 * d1 + d2 * d2
-        dm = Fr(sq)  # δm² exactly; δm itself cancels out of the definition
+        dm2 = Fr(sq)  # δm² exactly; δm itself cancels out of the definition
         rr, kk, g = Fr(r), Fr(K), Fr(GC)
         # δm0 = δm/r, δmf = 2 g r/(K δm): D = 2 g r (r − 1)/(2 g r² − K δm²)
-        exact = min(2 * g * rr * (rr - 1) / (2 * g * rr * rr - kk * dm), Fr(1))
+        exact = min(2 * g * rr * (rr - 1) / (2 * g * rr * rr - kk * dm2), Fr(1))
         worst = max(worst, abs(dmg[0, 0] - float(exact)) / math.ulp(float(exact)))
     assert worst <= 4.0
