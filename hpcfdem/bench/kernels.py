@@ -21,6 +21,11 @@ round by round so that both see the same machine; each figure is the fastest rou
   block law on the active ones without software prefetch (``ahead = 0``) against the
   step's distance (:data:`hpcfdem.fdem.prefetch.AHEAD`); the same arithmetic, so the
   figures differ only by the memory stalls the prefetch hides.
+* unsigned_linear, unsigned_full_law: the same kernels with signed node and interface
+  ids (int32 as the linear kernel had them, int64 as ``state.iface`` and the active list
+  are) against the uint32 ids of ``PairTable``: numba wraps a negative index around, a
+  test and a select per indexed access that the unsigned type does not need; the same
+  doubles.
 
 Each figure is reported as the fastest round (``ms_per_call``) and the median round
 (``ms_per_call_median``): the prefetch mostly removes the slow rounds.
@@ -91,17 +96,19 @@ def run_bench(args) -> int:
     frow = np.full(s.n_interfaces, -1, np.int32)  # every slot plain: F is never touched
     no_f, no_d = np.zeros((1, 3, 4)), np.zeros((1, 6), bool)
 
-    def full_law(kernel, *ahead):
+    pt = st._pairs
+    signed_active = active.astype(np.int64)
+
+    def full_law(kernel, *ahead, signed=False):
         dm, sl, ff = s.dmg.copy(), s.slip.copy(), np.zeros(s.x.shape, order="F")
-        return lambda: kernel(s.x, s.iface, active, s.area, s.stiff, s.frame_cs, c.sigma_n,
+        nodes, ids = (s.iface, signed_active) if signed else (pt.nodes, active)
+        return lambda: kernel(s.x, nodes, ids, s.area, s.stiff, s.frame_cs, c.sigma_n,
                               c.tau_1, c.tau_2, c.gc, c.friction, dm, sl, frow, no_f, no_d,
                               ff, 1.0, *ahead)
 
-    pt = st._pairs
-
-    def linear(ahead):
+    def linear(ahead, nodes=pt.nodes):
         ff, viol = np.zeros(s.x.shape, order="F"), pt.viol.copy()
-        return lambda: linear_pair_forces(s.x.T, pt.ia, pt.ib, pt.wk, pt.lim, pt.stiff,
+        return lambda: linear_pair_forces(s.x.T, nodes, pt.wk, pt.lim, pt.stiff,
                                           pt.sig_n, pt.tau_min2, ff.T, viol, ahead)
 
     def rows_leapfrog():
@@ -124,8 +131,8 @@ def run_bench(args) -> int:
         np.flatnonzero(lim < 0.0)
         lim[q] = keep
 
-    act_buf = np.empty(s.n_interfaces, np.int64)
-    q_buf, pairs_buf = np.empty(64, np.int64), np.empty(192, np.int64)
+    act_buf = np.empty(s.n_interfaces, np.uint32)  # as in PairTable
+    q_buf, pairs_buf = np.empty(64, np.uint32), np.empty(192, np.uint32)
 
     def hand_over_numba():  # PairTable.handed_over + activate
         viol[pick] = 3
@@ -169,6 +176,14 @@ def run_bench(args) -> int:
         "prefetch_full_law": {
             "before_ahead_0": full_law(interface_forces_blocks, 0),
             f"after_ahead_{AHEAD}": full_law(interface_forces_blocks, AHEAD),
+        },
+        "unsigned_linear": {
+            "before_int32_ids": linear(AHEAD, pt.nodes.astype(np.int32)),
+            "after_uint32_ids": linear(AHEAD),
+        },
+        "unsigned_full_law": {
+            "before_int64_ids": full_law(interface_forces_blocks, signed=True),
+            "after_uint32_ids": full_law(interface_forces_blocks),
         },
     }
     rounds = {ph: {k: [] for k in v} for ph, v in variants.items()}

@@ -16,7 +16,7 @@ pair_law(x, na, nb, frame..., K, w, area_i, inv_sn, inv_t1, inv_t2, gc, mu_f, dm
          i, k) -> (carries, tx, ty, tz, e_el, d_frac, d_fric, n_failed)   the same on arrays
 add_pair_force(f, na, nb, fx, fy, fz)   f[na] += (fx, fy, fz), f[nb] −= the same
 add_pair_force_cm(f, na, nb, fx, fy, fz)   the same on a component-major (3, n) array
-pair_opening_cm(x, ia, ib, i, k) -> (a, b, dx, dy, dz)   Δ of pair k of interface i
+pair_opening_cm(x, nodes, i, k) -> (a, b, dx, dy, dz)   Δ of pair k of interface i
 mid_plane_normal(x, a0, a1, a2, b0, b1, b2) -> (nx, ny, nz)
 intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, smin2, sig_n, tau_min2) -> bool
 pressed_intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, sig_n, tau_min2) -> bool
@@ -207,10 +207,11 @@ def add_pair_force_cm(f, na, nb, fx, fy, fz):
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def pair_opening_cm(x, ia, ib, i, k):
-    """(a, b, Δ = x_b − x_a [m]) of pair k of interface i; x a (3, n) array, ia, ib (i, 3)."""
-    a = ia[i, k]
-    b = ib[i, k]
+def pair_opening_cm(x, nodes, i, k):
+    """(a, b, Δ = x_b − x_a [m]) of pair k of interface i; x a (3, n) array, nodes (i, 6)
+    (side A's three node ids, then side B's)."""
+    a = nodes[i, k]
+    b = nodes[i, 3 + k]
     return a, b, x[0, b] - x[0, a], x[1, b] - x[1, a], x[2, b] - x[2, a]
 
 

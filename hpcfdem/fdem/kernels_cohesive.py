@@ -89,7 +89,7 @@ def interface_forces(x, iface, ids, area, stiff, frame_cs, sig_n, tau_1, tau_2, 
 
 
 @njit(cache=True, fastmath=True)
-def linear_pair_forces(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, f, viol, ahead=AHEAD):
+def linear_pair_forces(x, nodes, wk, lim, stiff, sig_n, tau_min2, f, viol, ahead=AHEAD):
     """Forces of the intact interfaces that cannot initiate, pair by pair: K Δ.
 
     A pair of an intact interface (D = 0) with K|Δ| ≤ min(σn, τ1, τ2) cannot initiate
@@ -106,7 +106,8 @@ def linear_pair_forces(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, f, viol, ahea
     Parameters
     ----------
     x : (3, n) C-contiguous positions [m] (``state.x.T``)
-    ia, ib : (i, 3) int node ids of the pairs (side A, side B) of every interface
+    nodes : (i, 6) uint32 node ids of every interface: side A's pair nodes, then side
+        B's (unsigned: a signed index costs a wrap-around test per access)
     wk : (i,) A₀/3 · K [N/m];  lim : (i,) (σ_min / K)² [m²], or −1 for an active interface
     stiff : (i,) penalty K [Pa/m];  sig_n : σn [Pa];  tau_min2 : min(τ1, τ2)² [Pa²]
     f : (3, n) forces, accumulated [N] (``state.f.T``)
@@ -120,19 +121,19 @@ def linear_pair_forces(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, f, viol, ahea
     """
     e = 0.0
     nv = 0
-    m = ia.shape[0]
+    m = nodes.shape[0]
     for i in range(m):
         j = i + ahead
         if ahead > 0 and j < m:
-            prefetch_linear_side_b(x, f, ib, lim, j)
+            prefetch_linear_side_b(x, f, nodes, lim, j)
         lq = lim[i]
         if lq < 0.0:
             continue
         w = wk[i]
         bits = 0
         for k in range(3):
-            a = ia[i, k]
-            b = ib[i, k]
+            a = nodes[i, k]
+            b = nodes[i, 3 + k]
             dx = x[0, b] - x[0, a]
             dy = x[1, b] - x[1, a]
             dz = x[2, b] - x[2, a]
@@ -144,7 +145,7 @@ def linear_pair_forces(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, f, viol, ahea
                 bits |= 1 << k
         if bits:
             # out of the hot loop: inlined here the branch slowed the loop by 0.3 ms
-            ep = _pressed_pairs(x, ia, ib, i, bits, w, stiff[i], sig_n, tau_min2, f)
+            ep = _pressed_pairs(x, nodes, i, bits, w, stiff[i], sig_n, tau_min2, f)
             if ep < 0.0:
                 viol[i] = bits
                 nv += 1
@@ -154,7 +155,7 @@ def linear_pair_forces(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, f, viol, ahea
 
 
 @njit(cache=True, fastmath=True)
-def _pressed_pairs(x, ia, ib, i, bits, w, K, sig_n, tau_min2, f):
+def _pressed_pairs(x, nodes, i, bits, w, K, sig_n, tau_min2, f):
     """The flagged pairs ``bits`` of intact interface i, when the normal-based test shows
     that it cannot initiate: their K Δ forces added into f (a node is in one pair of the
     interface, so adding them after its other pairs keeps each node's order), and their
@@ -163,13 +164,14 @@ def _pressed_pairs(x, ia, ib, i, bits, w, K, sig_n, tau_min2, f):
     The per-slot kernel has its own copy (``kernels_gather._pressed_pairs_slots``, which
     delivers through the slot flags): one helper for both, called with the serial step's
     all-direct flags, made this kernel 8–15 % slower in three A/B runs."""
-    if not pressed_intact_stays_elastic(x.T, ia[i, 0], ia[i, 1], ia[i, 2], ib[i, 0],
-                                        ib[i, 1], ib[i, 2], K, sig_n, tau_min2):
+    if not pressed_intact_stays_elastic(x.T, nodes[i, 0], nodes[i, 1], nodes[i, 2],
+                                        nodes[i, 3], nodes[i, 4], nodes[i, 5], K, sig_n,
+                                        tau_min2):
         return -1.0
     e = 0.0
     for k in range(3):
         if (bits >> k) & 1:
-            a, b, dx, dy, dz = pair_opening_cm(x, ia, ib, i, k)
+            a, b, dx, dy, dz = pair_opening_cm(x, nodes, i, k)
             e += 0.5 * w * (dx * dx + dy * dy + dz * dz)
             add_pair_force_cm(f, a, b, w * dx, w * dy, w * dz)
     return e
@@ -188,8 +190,8 @@ def take_flagged(viol, q, pairs):
     ----------
     viol : (i,) uint8 bit masks, bit k set for pair k of interface i (cleared here); i a
         multiple of 8 (``PairTable`` pads it)
-    q : (≥ m,) int64 buffer for the flagged interface ids
-    pairs : (≥ 3 m,) int64 buffer for the flagged pairs 3 i + k
+    q : (≥ m,) integer buffer for the flagged interface ids (uint32 in the step)
+    pairs : (≥ 3 m,) integer buffer for the flagged pairs 3 i + k
 
     Returns
     -------
@@ -228,9 +230,9 @@ def merge_new(buf, n, ids, lim, member):
 
     Parameters
     ----------
-    buf : (≥ n + m,) int64 buffer; buf[:n] ascending
+    buf : (≥ n + m,) integer buffer (uint32 in the step); buf[:n] ascending
     n : the current length
-    ids : (m,) int64 ascending, unique interface ids
+    ids : (m,) integer, ascending, unique interface ids
     lim : (i,) linear-range limits [m²], −1 marks an active interface
     member : (i,) bool, the interfaces of the list, or (0,) for every interface
 
@@ -270,9 +272,10 @@ def merge_active(active, n_active, ids, lim):
 
     Parameters
     ----------
-    active : (≥ a + m,) int64 buffer; active[:n_active] ascending active interface ids
+    active : (≥ a + m,) integer buffer (uint32 in the step); active[:n_active] ascending
+        active interface ids
     n_active : a, the current length
-    ids : (m,) int64 ascending, unique ids to activate (already active ones are skipped)
+    ids : (m,) integer, ascending, unique ids to activate (already active ones are skipped)
     lim : (i,) linear-range limits [m²], −1 marks an active interface (updated)
 
     Returns

@@ -268,28 +268,30 @@ def add_mapped(f, src, dst_rows, src_rows):
 
 
 @njit(cache=True, fastmath=True)
-def _pressed_pairs_slots(x, ia, ib, i, bits, w, K, sig_n, tau_min2, frow, F, direct, f):
+def _pressed_pairs_slots(x, nodes, i, bits, w, K, sig_n, tau_min2, frow, F, direct, f):
     """:func:`hpcfdem.fdem.kernels_cohesive._pressed_pairs` for slot i of a rank,
     delivering with category 0; x, f : (n, 3). Returns the energy [J], or −1."""
-    if not pressed_intact_stays_elastic(x, ia[i, 0], ia[i, 1], ia[i, 2], ib[i, 0],
-                                        ib[i, 1], ib[i, 2], K, sig_n, tau_min2):
+    if not pressed_intact_stays_elastic(x, nodes[i, 0], nodes[i, 1], nodes[i, 2],
+                                        nodes[i, 3], nodes[i, 4], nodes[i, 5], K, sig_n,
+                                        tau_min2):
         return -1.0
     e = 0.0
     for k in range(3):  # one pair per node: each node's order is kept
         if (bits >> k) & 1:
-            a, b, dx, dy, dz = pair_opening_cm(x.T, ia, ib, i, k)
+            a, b, dx, dy, dz = pair_opening_cm(x.T, nodes, i, k)
             e += 0.5 * w * (dx * dx + dy * dy + dz * dz)
             _deliver(f, F, direct, frow, i, k, a, b, w * dx, w * dy, w * dz, 0.0)
     return e
 
 
 @njit(cache=True, fastmath=True)
-def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, frow, F,
+def linear_pair_forces_slots(x, nodes, wk, lim, stiff, sig_n, tau_min2, slots, frow, F,
                              direct, f, viol, ahead=AHEAD):
     """:func:`hpcfdem.fdem.kernels_cohesive.linear_pair_forces` on the slots ``slots`` of a
     rank, delivering like :func:`interface_forces_slots` (category 0).
 
-    x : (n, 3) positions [m] (owned rows, then ghosts); ia, ib : (q, 3) local node ids;
+    x : (n, 3) positions [m] (owned rows, then ghosts); nodes : (q, 6) uint32 local node
+    ids (side A, then side B); slots : uint32;
     wk : (q,) A₀/3·K [N/m]; lim : (q,) (σ_min/K)² [m²] or −1 (active); stiff : (q,) K
     [Pa/m], sig_n [Pa], tau_min2 [Pa²]: the normal-based test; frow : (q,) int32 row of
     the slot in F, −1 where all 6 nodes of the slot are direct (the common case: a plain
@@ -310,7 +312,7 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, 
     m = slots.shape[0]
     for q in range(m):
         if ahead > 0 and q + ahead < m:
-            prefetch_linear_side_b(xt, ft, ib, lim, slots[q + ahead])
+            prefetch_linear_side_b(xt, ft, nodes, lim, slots[q + ahead])
         i = slots[q]
         lq = lim[i]
         if lq < 0.0:
@@ -323,8 +325,8 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, 
         plain = frow[i] < 0
         bits = 0
         for k in range(3):
-            a = ia[i, k]
-            b = ib[i, k]
+            a = nodes[i, k]
+            b = nodes[i, 3 + k]
             dx = xt[0, b] - xt[0, a]
             dy = xt[1, b] - xt[1, a]
             dz = xt[2, b] - xt[2, a]
@@ -341,7 +343,7 @@ def linear_pair_forces_slots(x, ia, ib, wk, lim, stiff, sig_n, tau_min2, slots, 
         if bits:
             # out of the loop, as in the serial kernel: inlined here it took the kernel
             # from 2.9 to 4.8 ms on the 82 157 slots of sphere_5120 (one process, A/B)
-            ep = _pressed_pairs_slots(x, ia, ib, i, bits, w, stiff[i], sig_n, tau_min2,
+            ep = _pressed_pairs_slots(x, nodes, i, bits, w, stiff[i], sig_n, tau_min2,
                                       frow, F, direct, f)
             if ep < 0.0:
                 viol[i] = bits

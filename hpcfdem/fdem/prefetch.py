@@ -70,14 +70,14 @@ def prefetch_write(typingctx, arr, i, j):
 
 
 @njit(cache=True, inline="always")
-def prefetch_linear_side_b(x, f, ib, lim, j):
-    """Side B's nodes ib[j, 0..2] of interface j in component-major (3, n) arrays, x for
+def prefetch_linear_side_b(x, f, nodes, lim, j):
+    """Side B's nodes nodes[j, 3..5] of interface j in component-major (3, n) arrays, x for
     reading and f for writing, unless j is active (lim[j] < 0: the linear kernels skip
     it)."""
     if lim[j] < 0.0:
         return
     for k in range(3):
-        b = ib[j, k]
+        b = nodes[j, 3 + k]
         prefetch_read(x, 0, b)
         prefetch_read(x, 1, b)
         prefetch_read(x, 2, b)

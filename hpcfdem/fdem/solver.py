@@ -92,7 +92,7 @@ class _ActiveSubset:
     sphere_5120 took 68 µs per rebuild, and rank 0 rebuilt 1.5 subsets per step in the
     early crush (steps 20–320): 0.10 ms of its step.
 
-    ids : the list; member : (i,) bool, its interfaces; buf : (len(ids),) int64, the
+    ids : the list; member : (i,) bool, its interfaces; buf : (len(ids),) uint32, the
     subset's room (it never holds more than the list); active : the view buf[:a]."""
 
     def __init__(self, ids: np.ndarray, lim: np.ndarray):
@@ -100,7 +100,7 @@ class _ActiveSubset:
         self.member = np.zeros(lim.size, bool)
         self.member[ids] = True
         act = ids[lim[ids] < 0.0]
-        self.buf = np.empty(ids.size, np.int64)
+        self.buf = np.empty(ids.size, np.uint32)
         self.buf[: act.size] = act
         self.active = self.buf[: act.size]
 
@@ -108,13 +108,15 @@ class _ActiveSubset:
 class PairTable:
     """The interfaces of the split interface phase, as flat arrays (issue 10).
 
-    ia, ib : (i, 3) int32 node ids of side A and side B; wk : (i,) A₀/3 · K [N/m];
+    nodes : (i, 6) uint32 node ids, side A's three then side B's (``state.iface``
+    unsigned: the kernels index with it, and a signed index costs a wrap-around test per
+    access, see docs/performance.md); wk : (i,) A₀/3 · K [N/m];
     lim : (i,) (σ_min/K)² [m²], −1 once the interface is *active* (computed by the full
     law every step from then on: it has damage, or a pair left the linear range and the
     normal-based test could not show that it cannot initiate); stiff : (i,) K [Pa/m],
     sig_n [Pa], tau_min2 [Pa²]: that test's data; viol : (i rounded up to 8,) uint8 bit
-    masks of the pairs the linear kernel handed over; active : (a,) sorted active
-    interface ids.
+    masks of the pairs the linear kernel handed over; active : (a,) uint32 sorted
+    active interface ids.
 
     Built from the damage at the first split interface phase; from then on only the
     kernels change the damage. Code that edits ``state.dmg`` of a running stepper must call
@@ -123,8 +125,10 @@ class PairTable:
 
     def __init__(self, state: State, cohesive):
         smin = min(cohesive.sigma_n, cohesive.tau_1, cohesive.tau_2)
-        self.ia = np.ascontiguousarray(state.iface[:, :3], np.int32)
-        self.ib = np.ascontiguousarray(state.iface[:, 3:], np.int32)
+        if max(state.n_nodes, 3 * state.n_interfaces) >= 2**32:
+            raise ValueError(f"{state.n_nodes} nodes, {state.n_interfaces} interfaces: "
+                             "beyond the uint32 ids of the interface kernels")
+        self.nodes = np.ascontiguousarray(state.iface, np.uint32)
         self.wk = state.area / 3.0 * state.stiff
         self.lim = (smin / state.stiff) ** 2
         self.stiff = state.stiff
@@ -132,10 +136,10 @@ class PairTable:
         self.tau_min2 = float(min(cohesive.tau_1, cohesive.tau_2)) ** 2
         self.viol = np.zeros(-(-state.n_interfaces // 8) * 8, np.uint8)  # 8-byte words
         # the active list and the hand-over lists live in buffers: no allocation per step
-        self._active_buf = np.empty(state.n_interfaces, np.int64)
+        self._active_buf = np.empty(state.n_interfaces, np.uint32)
         self.active = self._active_buf[:0]
-        self._flag_q = np.empty(64, np.int64)
-        self._flag_pairs = np.empty(3 * 64, np.int64)
+        self._flag_q = np.empty(64, np.uint32)
+        self._flag_pairs = np.empty(3 * 64, np.uint32)
         self._active_in: dict = {}
         self.activate(np.flatnonzero(np.any(state.dmg > 0.0, axis=1)))
 
@@ -165,12 +169,12 @@ class PairTable:
             if nq >= 0:
                 return self._flag_q[:nq], self._flag_pairs[:npairs]
             m = min(2 * self._flag_q.size, self.viol.size)  # grows once or twice per run
-            self._flag_q = np.empty(m, np.int64)
-            self._flag_pairs = np.empty(3 * m, np.int64)
+            self._flag_q = np.empty(m, np.uint32)
+            self._flag_pairs = np.empty(3 * m, np.uint32)
 
     def nbytes(self) -> int:
         """Bytes held by the table's arrays."""
-        return int(self.ia.nbytes + self.ib.nbytes + self.wk.nbytes + self.lim.nbytes
+        return int(self.nodes.nbytes + self.wk.nbytes + self.lim.nbytes
                    + self.viol.nbytes + self._active_buf.nbytes + self._flag_q.nbytes
                    + self._flag_pairs.nbytes
                    + sum(sub.buf.nbytes + sub.member.nbytes
@@ -315,12 +319,12 @@ class Stepper:
         dfr = dfc = 0.0
         newf = 0
         if active.size:
-            e2, dfr, dfc, newf = interface_forces_blocks(s.x, s.iface, active, s.area,
+            e2, dfr, dfc, newf = interface_forces_blocks(s.x, pt.nodes, active, s.area,
                                                         s.stiff, s.frame_cs, *law, 1.0)
             e += e2
         if nv:
             flagged, pairs = pt.handed_over()
-            e3, dfr3, dfc3, newf3 = pair_list_forces_slots(s.x, s.iface, pairs, s.area,
+            e3, dfr3, dfc3, newf3 = pair_list_forces_slots(s.x, pt.nodes, pairs, s.area,
                                                            s.stiff, *law)
             e += e3
             dfr += dfr3
@@ -340,7 +344,7 @@ class Stepper:
         if self._pairs is None:
             self._pairs = PairTable(s, c)
         pt = self._pairs
-        e, nv = linear_pair_forces(s.x.T, pt.ia, pt.ib, pt.wk, pt.lim, pt.stiff, pt.sig_n,
+        e, nv = linear_pair_forces(s.x.T, pt.nodes, pt.wk, pt.lim, pt.stiff, pt.sig_n,
                                    pt.tau_min2, s.f.T, pt.viol)
         return self._full_law_phase(pt, pt.active, nv, e)
 

@@ -311,7 +311,7 @@ class ParallelStepper(Stepper):
         if self._pairs is None:
             self._pairs = PairTable(s, c)
         pt = self._pairs
-        e, nv = linear_pair_forces_slots(s.x, pt.ia, pt.ib, pt.wk, pt.lim, pt.stiff, pt.sig_n,
+        e, nv = linear_pair_forces_slots(s.x, pt.nodes, pt.wk, pt.lim, pt.stiff, pt.sig_n,
                                          pt.tau_min2, slots, self._frow, self._F, self._direct,
                                          s.f, pt.viol)
         return self._full_law_phase(pt, pt.active_in(slots), nv, e)

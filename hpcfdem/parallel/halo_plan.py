@@ -41,7 +41,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class HaloPlan:
-    """One rank's share of a partitioned cohesive mesh (all ids are int64).
+    """One rank's share of a partitioned cohesive mesh (ids int64, but the slot lists that
+    the interface kernels walk, uint32).
 
     tets : (t_l,) global ids of the local tets, ascending
     nodes : (n_l + g,) global split-node ids of the local numbering: the 4·t_l owned nodes
@@ -50,7 +51,8 @@ class HaloPlan:
     n_owned : number of owned nodes (4·t_l)
     need : (q,) global ids of every interface touching a local tet, ascending; its position
         is the interface's *slot* in the per-interface force buffer F (q, 3, 3)
-    interior_slots, halo_slots : (ci,), (ch,) slots of interior and halo-compute interfaces
+    interior_slots, halo_slots : (ci,), (ch,) uint32 slots of interior and halo-compute
+        interfaces
     iface_local : (q, 6) local node ids of each needed interface, −1 where not local
     neighbours : (p,) neighbour ranks, ascending
     ghost_ranges : (p + 1,) ghost k of neighbour p is local node n_owned + ghost_ranges[p] + k
@@ -191,8 +193,8 @@ def build_plan(
         nodes=nodes,
         n_owned=int(n_owned),
         need=need,
-        interior_slots=slots[interior],
-        halo_slots=slots[halo_compute],
+        interior_slots=slots[interior].astype(np.uint32),  # unsigned: the kernels' indices
+        halo_slots=slots[halo_compute].astype(np.uint32),
         iface_local=iface_local,
         neighbours=neighbours,
         ghost_ranges=np.asarray(ranges, dtype=np.int64),

@@ -16,7 +16,7 @@ def test_bench_kernels_reports_every_phase(repo_root, capsys):
     assert run_bench(args) == 0
     out = json.loads(capsys.readouterr().out)
     phases = {"tets", "interfaces", "full_law", "hand_over", "integrate", "prefetch_linear",
-              "prefetch_full_law"}
+              "prefetch_full_law", "unsigned_linear", "unsigned_full_law"}
     assert set(out["ms_per_call"]) == phases == set(out["ms_per_call_median"])
     for phase, times in out["ms_per_call"].items():
         assert len(times) == 2, phase

@@ -9,7 +9,8 @@ from hpcfdem.fdem.kernels_cohesive import linear_pair_forces, merge_active, take
 from hpcfdem.fdem.kernels_gather import linear_pair_forces_slots
 
 
-def test_take_flagged_returns_every_flag_in_order_and_clears_them():
+@pytest.mark.parametrize("dtype", [np.int64, np.uint32])  # uint32: PairTable's buffers
+def test_take_flagged_returns_every_flag_in_order_and_clears_them(dtype):
     rng = np.random.default_rng(3)
     viol = np.zeros(8 * 1000, np.uint8)
     hit = np.sort(rng.choice(viol.size, 57, replace=False))
@@ -18,7 +19,7 @@ def test_take_flagged_returns_every_flag_in_order_and_clears_them():
     want_q = np.flatnonzero(viol)
     want_pairs = np.sort(np.concatenate(
         [3 * want_q[(viol[want_q] >> k) & 1 == 1] + k for k in range(3)]))
-    qb, pb = np.empty(want_q.size, np.int64), np.empty(3 * want_q.size, np.int64)
+    qb, pb = np.empty(want_q.size, dtype), np.empty(3 * want_q.size, dtype)
     # buffers too small: refused, flags kept
     assert take_flagged(viol, qb[:10], pb)[0] == -1
     np.testing.assert_array_equal(np.flatnonzero(viol), want_q)
@@ -31,15 +32,16 @@ def test_take_flagged_returns_every_flag_in_order_and_clears_them():
     assert nq == 0 and npairs == 0
 
 
-def test_merge_active_is_the_sorted_union_and_marks_lim():
+@pytest.mark.parametrize("dtype", [np.int64, np.uint32])
+def test_merge_active_is_the_sorted_union_and_marks_lim(dtype):
     rng = np.random.default_rng(4)
     lim = rng.random(5000)
-    active = np.sort(rng.choice(lim.size, 300, replace=False)).astype(np.int64)
+    active = np.sort(rng.choice(lim.size, 300, replace=False)).astype(dtype)
     lim[active] = -1.0
     ids = np.sort(np.concatenate([rng.choice(lim.size, 40, replace=False),
                                   active[:5], [0, lim.size - 1]]))
-    ids = np.unique(ids).astype(np.int64)
-    buf = np.full(lim.size, -7, np.int64)
+    ids = np.unique(ids).astype(dtype)
+    buf = np.full(lim.size, 7777, dtype)
     buf[: active.size] = active
     out = buf[: merge_active(buf, active.size, ids, lim)]
     np.testing.assert_array_equal(out, np.union1d(active, ids))
@@ -48,9 +50,21 @@ def test_merge_active_is_the_sorted_union_and_marks_lim():
     np.testing.assert_array_equal(buf[: merge_active(buf, out.size, np.zeros(0, np.int64),
                                                      lim)], out)
     lim2 = np.ones(10)
-    buf2 = np.empty(10, np.int64)
-    np.testing.assert_array_equal(buf2[: merge_active(buf2, 0, np.array([2, 7]), lim2)],
+    buf2 = np.empty(10, dtype)
+    np.testing.assert_array_equal(buf2[: merge_active(buf2, 0, np.array([2, 7], dtype), lim2)],
                                   [2, 7])
+
+
+def test_pair_table_refuses_ids_beyond_uint32():
+    from types import SimpleNamespace
+
+    from hpcfdem.fdem.solver import PairTable
+
+    quartz = SimpleNamespace(sigma_n=25.3e6, tau_1=12.6e6, tau_2=8.7e6)
+    for n_nodes, n_interfaces in ((2**32, 10), (1000, 2**31)):
+        grain = SimpleNamespace(n_nodes=n_nodes, n_interfaces=n_interfaces)
+        with pytest.raises(ValueError, match="uint32"):
+            PairTable(grain, quartz)
 
 
 def _one_interface(delta):
@@ -58,9 +72,8 @@ def _one_interface(delta):
     h = 1e-5
     a = np.array([[0.0, 0.0, 0.0], [h, 0.0, 0.0], [0.0, h, 0.0]])
     x = np.vstack([a, a + np.asarray(delta)])  # (6, 3) rows
-    ia = np.array([[0, 1, 2]], np.int32)
-    ib = np.array([[3, 4, 5]], np.int32)
-    return np.ascontiguousarray(x.T), ia, ib
+    nodes = np.array([[0, 1, 2, 3, 4, 5]], np.uint32)
+    return np.ascontiguousarray(x.T), nodes
 
 
 @pytest.mark.parametrize("delta, carried", [
@@ -74,10 +87,10 @@ def test_linear_kernel_carries_pressed_intact_interfaces_and_flags_the_rest(delt
     smin = min(sig_n, tau_1, tau_2)
     K = smin / 1e-9  # the linear range ends at |Δ| = 1 nm
     w = 1e-11 / 3.0 * K
-    x, ia, ib = _one_interface(delta)
+    x, nodes = _one_interface(delta)
     f = np.zeros_like(x)
     viol = np.zeros(8, np.uint8)
-    e, nv = linear_pair_forces(x, ia, ib, np.array([w]), np.array([(smin / K) ** 2]),
+    e, nv = linear_pair_forces(x, nodes, np.array([w]), np.array([(smin / K) ** 2]),
                                np.array([K]), sig_n, min(tau_1, tau_2) ** 2, f, viol)
     d = (x[:, 3:] - x[:, :3]).T  # Δ per pair, as the kernel forms it
     if carried:
@@ -91,9 +104,9 @@ def test_linear_kernel_carries_pressed_intact_interfaces_and_flags_the_rest(delt
     # the rank kernel on the same interface (every node direct) gives the same bits
     fs = np.asfortranarray(np.zeros((6, 3)))
     vs = np.zeros(8, np.uint8)
-    es, nvs = linear_pair_forces_slots(np.asfortranarray(x.T), ia, ib, np.array([w]),
+    es, nvs = linear_pair_forces_slots(np.asfortranarray(x.T), nodes, np.array([w]),
                                        np.array([(smin / K) ** 2]), np.array([K]), sig_n,
-                                       min(tau_1, tau_2) ** 2, np.array([0]),
+                                       min(tau_1, tau_2) ** 2, np.array([0], np.uint32),
                                        np.full(1, -1, np.int32), np.zeros((1, 3, 4)),
                                        np.ones((1, 6), np.bool_), fs, vs)
     np.testing.assert_array_equal(fs, f.T)

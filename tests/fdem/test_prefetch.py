@@ -58,24 +58,24 @@ def test_interface_kernels_give_the_same_bits_with_and_without_prefetch(loaded):
     def serial(ahead):
         f, viol = np.zeros(s.x.shape, order="F"), pt.viol.copy()
         x = np.asfortranarray(s.x)
-        out = linear_pair_forces(x.T, pt.ia, pt.ib, pt.wk, pt.lim, pt.stiff, pt.sig_n,
+        out = linear_pair_forces(x.T, pt.nodes, pt.wk, pt.lim, pt.stiff, pt.sig_n,
                                  pt.tau_min2, f.T, viol, ahead)
         return out, f, viol
 
-    slots = np.arange(s.n_interfaces)  # every slot, plain delivery
+    slots = np.arange(s.n_interfaces, dtype=np.uint32)  # every slot, plain delivery
     frow = np.full(s.n_interfaces, -1, np.int32)
     no_f, no_d = np.zeros((1, 3, 4)), np.zeros((1, 6), bool)
 
     def per_slot(ahead):
         f, viol = np.zeros(s.x.shape, order="F"), pt.viol.copy()
-        out = linear_pair_forces_slots(np.asfortranarray(s.x), pt.ia, pt.ib, pt.wk, pt.lim,
+        out = linear_pair_forces_slots(np.asfortranarray(s.x), pt.nodes, pt.wk, pt.lim,
                                        pt.stiff, pt.sig_n, pt.tau_min2, slots, frow, no_f,
                                        no_d, f, viol, ahead)
         return out, f, viol
 
     def law(ahead):
         dmg, slip, f = s.dmg.copy(), s.slip.copy(), np.zeros(s.x.shape, order="F")
-        out = interface_forces_blocks(np.asfortranarray(s.x), s.iface, pt.active, s.area,
+        out = interface_forces_blocks(np.asfortranarray(s.x), pt.nodes, pt.active, s.area,
                                       s.stiff, s.frame_cs, c.sigma_n, c.tau_1, c.tau_2, c.gc,
                                       c.friction, dmg, slip, frow, no_f, no_d, f, 1.0, ahead)
         return out, f, dmg, slip
@@ -93,7 +93,7 @@ def test_interface_kernels_give_the_same_bits_with_and_without_prefetch(loaded):
     # and the prefetches reach the compiled kernel through the inlined helper (compiled
     # afresh: a kernel loaded from numba's cache keeps no IR)
     fresh = njit(fastmath=True)(linear_pair_forces.py_func)
-    serial_args = (np.asfortranarray(s.x).T, pt.ia, pt.ib, pt.wk, pt.lim, pt.stiff, pt.sig_n,
+    serial_args = (np.asfortranarray(s.x).T, pt.nodes, pt.wk, pt.lim, pt.stiff, pt.sig_n,
                    pt.tau_min2, np.zeros(s.x.shape, order="F").T, pt.viol.copy())
     assert fresh(*serial_args) == serial(AHEAD)[0]
     assert "llvm.prefetch" in next(iter(fresh.inspect_llvm().values()))
