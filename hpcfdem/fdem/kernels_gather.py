@@ -284,6 +284,48 @@ def _pressed_pairs_slots(x, nodes, i, bits, w, K, sig_n, tau_min2, frow, F, dire
     return e
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def _linear_pairs_plain(xt, ft, nodes, i, w, lq, e):
+    """K Δ of the pairs of slot i within the linear range, straight into ft (3, n);
+    returns (e plus their elastic energy [J], pair by pair as the serial kernel adds it;
+    bit mask of the pairs out of the range)."""
+    bits = 0
+    for k in range(3):
+        a = nodes[i, k]
+        b = nodes[i, 3 + k]
+        dx = xt[0, b] - xt[0, a]
+        dy = xt[1, b] - xt[1, a]
+        dz = xt[2, b] - xt[2, a]
+        s2 = dx * dx + dy * dy + dz * dz
+        if s2 <= lq:
+            e += 0.5 * w * s2
+            add_pair_force_cm(ft, a, b, w * dx, w * dy, w * dz)
+        else:
+            bits |= 1 << k
+    return e, bits
+
+
+@njit(cache=True, fastmath=True)
+def _linear_pairs_delivered(x, nodes, i, w, lq, frow, F, direct, f, e):
+    """:func:`_linear_pairs_plain` for a slot with a row in F (:func:`_deliver`, category
+    0); x, f : (n, 3)."""
+    xt = x.T
+    bits = 0
+    for k in range(3):
+        a = nodes[i, k]
+        b = nodes[i, 3 + k]
+        dx = xt[0, b] - xt[0, a]
+        dy = xt[1, b] - xt[1, a]
+        dz = xt[2, b] - xt[2, a]
+        s2 = dx * dx + dy * dy + dz * dz
+        if s2 <= lq:
+            e += 0.5 * w * s2
+            _deliver(f, F, direct, frow, i, k, a, b, w * dx, w * dy, w * dz, 0.0)
+        else:
+            bits |= 1 << k
+    return e, bits
+
+
 @njit(cache=True, fastmath=True)
 def linear_pair_forces_slots(x, nodes, wk, lim, stiff, sig_n, tau_min2, slots, frow, F,
                              direct, f, viol, ahead=AHEAD):
@@ -321,25 +363,12 @@ def linear_pair_forces_slots(x, nodes, wk, lim, stiff, sig_n, tau_min2, slots, f
         # the flag read once per slot, before the stores into f: read per pair inside
         # _deliver it is reloaded after every store (f may alias it for LLVM); this
         # kernel on the 82 157 slots of sphere_5120 on 1 rank: 11.2 ms that way, 2.8 ms
-        # hoisted (measured in one process)
-        plain = frow[i] < 0
-        bits = 0
-        for k in range(3):
-            a = nodes[i, k]
-            b = nodes[i, 3 + k]
-            dx = xt[0, b] - xt[0, a]
-            dy = xt[1, b] - xt[1, a]
-            dz = xt[2, b] - xt[2, a]
-            s2 = dx * dx + dy * dy + dz * dz
-            if s2 <= lq:
-                e += 0.5 * w * s2
-                if plain:
-                    add_pair_force_cm(ft, a, b, w * dx, w * dy, w * dz)
-                else:
-                    _deliver(f, F, direct, frow, i, k, a, b, w * dx, w * dy, w * dz,
-                                 0.0)
-            else:
-                bits |= 1 << k
+        # hoisted (measured in one process). The slots with a row in F go to a kernel
+        # out of line: inlined, that path slowed the plain slots too (1.69 -> 1.54 ms)
+        if frow[i] < 0:
+            e, bits = _linear_pairs_plain(xt, ft, nodes, i, w, lq, e)
+        else:
+            e, bits = _linear_pairs_delivered(x, nodes, i, w, lq, frow, F, direct, f, e)
         if bits:
             # out of the loop, as in the serial kernel: inlined here it took the kernel
             # from 2.9 to 4.8 ms on the 82 157 slots of sphere_5120 (one process, A/B)
@@ -610,6 +639,25 @@ def _law_block(nq, buf, inv_sn, inv_t1, inv_t2, gc, mu_f, sig_n, smin2, tau_min2
 
 
 @njit(cache=True)
+def _deliver_slot(iface, i, c, o, buf, frow, F, direct, f, cat):
+    """The forces of slot i (column c of a computed block) through F or f, pair by pair:
+    the slot has a row in F. Out of line (not inlined) on purpose: inlined into the
+    scatter loop, this rare path made the loop 15 % slower on plain slots too (the block
+    law on 39 701 active interfaces of the loaded sphere_5120: 4.69 -> 3.99 ms moved
+    out)."""
+    B = _STRIDE
+    for k in range(3):
+        na = iface[i, k]
+        nb = iface[i, 3 + k]
+        if buf[o + (_OUT_CAR + k) * B + c] != 0.0:
+            _deliver(f, F, direct, frow, i, k, na, nb, buf[o + (_OUT_F + 3 * k) * B + c],
+                     buf[o + (_OUT_F + 3 * k + 1) * B + c],
+                     buf[o + (_OUT_F + 3 * k + 2) * B + c], cat)
+        else:
+            _deliver_nothing(F, direct, frow, i, k, cat)
+
+
+@njit(cache=True)
 def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, frow, F, direct, f, cat, ahead):
     """Deliver the forces of a computed block in slot order (the serial scatter order),
     store damage and slip; returns the block's (elastic energy, fracture, friction
@@ -625,19 +673,16 @@ def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, frow, F, direct, f, cat
         if ahead > 0 and c + ahead < nq:
             prefetch_face_rows(f, iface, slots[q0 + c + ahead], True)
         i = slots[q0 + c]
-        plain = frow[i] < 0  # read once per slot (see linear_pair_forces_slots)
+        if frow[i] < 0:  # every node of the slot direct: a plain scatter (read once per slot)
+            for k in range(3):
+                if buf[o + (_OUT_CAR + k) * B + c] != 0.0:
+                    add_pair_force(f, iface[i, k], iface[i, 3 + k],
+                                   buf[o + (_OUT_F + 3 * k) * B + c],
+                                   buf[o + (_OUT_F + 3 * k + 1) * B + c],
+                                   buf[o + (_OUT_F + 3 * k + 2) * B + c])
+        else:
+            _deliver_slot(iface, i, c, o, buf, frow, F, direct, f, cat)
         for k in range(3):
-            na = iface[i, k]
-            nb = iface[i, 3 + k]
-            fx = buf[o + (_OUT_F + 3 * k) * B + c]
-            fy = buf[o + (_OUT_F + 3 * k + 1) * B + c]
-            fz = buf[o + (_OUT_F + 3 * k + 2) * B + c]
-            if plain and buf[o + (_OUT_CAR + k) * B + c] != 0.0:
-                add_pair_force(f, na, nb, fx, fy, fz)
-            elif buf[o + (_OUT_CAR + k) * B + c] != 0.0:
-                _deliver(f, F, direct, frow, i, k, na, nb, fx, fy, fz, cat)
-            else:
-                _deliver_nothing(F, direct, frow, i, k, cat)
             dmg[i, k] = buf[o + (_OUT_DMG + k) * B + c]
             slip[i, k, 0] = buf[o + (_OUT_SLIP + 2 * k) * B + c]
             slip[i, k, 1] = buf[o + (_OUT_SLIP + 2 * k + 1) * B + c]
