@@ -17,6 +17,7 @@ pair_law(x, na, nb, frame..., K, w, area_i, inv_sn, inv_t1, inv_t2, gc, mu_f, dm
 add_pair_force(f, na, nb, fx, fy, fz)   f[na] += (fx, fy, fz), f[nb] −= the same
 add_pair_force_cm(f, na, nb, fx, fy, fz)   the same on a component-major (3, n) array
 pair_opening_cm(x, nodes, i, k) -> (a, b, dx, dy, dz)   Δ of pair k of interface i
+linear_pairs_cm(x, f, nodes, i, w, lq, e) -> (e, bits)  K Δ of the pairs in range
 mid_plane_normal(x, a0, a1, a2, b0, b1, b2) -> (nx, ny, nz)
 intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, smin2, sig_n, tau_min2) -> bool
 pressed_intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, sig_n, tau_min2) -> bool
@@ -213,6 +214,23 @@ def pair_opening_cm(x, nodes, i, k):
     a = nodes[i, k]
     b = nodes[i, 3 + k]
     return a, b, x[0, b] - x[0, a], x[1, b] - x[1, a], x[2, b] - x[2, a]
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def linear_pairs_cm(x, f, nodes, i, w, lq, e):
+    """K Δ of the pairs of intact interface i within the linear range |Δ|² ≤ lq [m²],
+    added into f; x, f : (3, n), w = A₀/3 · K [N/m]. Returns (e plus their elastic energy
+    [J], added pair by pair; bit mask of the pairs out of the range, left untouched)."""
+    bits = 0
+    for k in range(3):
+        a, b, dx, dy, dz = pair_opening_cm(x, nodes, i, k)
+        s2 = dx * dx + dy * dy + dz * dz
+        if s2 <= lq:
+            e += 0.5 * w * s2
+            add_pair_force_cm(f, a, b, w * dx, w * dy, w * dz)
+        else:
+            bits |= 1 << k
+    return e, bits
 
 
 @njit(cache=True, fastmath=True, inline="always")

@@ -48,7 +48,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .cohesive_pair import add_pair_force_cm, pair_opening_cm, pressed_intact_stays_elastic
+from .cohesive_pair import (
+    add_pair_force_cm,
+    linear_pairs_cm,
+    pair_opening_cm,
+    pressed_intact_stays_elastic,
+)
 from .kernels_gather import interface_forces_blocks
 from .prefetch import AHEAD, prefetch_linear_side_b
 
@@ -130,19 +135,7 @@ def linear_pair_forces(x, nodes, wk, lim, stiff, sig_n, tau_min2, f, viol, ahead
         if lq < 0.0:
             continue
         w = wk[i]
-        bits = 0
-        for k in range(3):
-            a = nodes[i, k]
-            b = nodes[i, 3 + k]
-            dx = x[0, b] - x[0, a]
-            dy = x[1, b] - x[1, a]
-            dz = x[2, b] - x[2, a]
-            s2 = dx * dx + dy * dy + dz * dz
-            if s2 <= lq:
-                e += 0.5 * w * s2
-                add_pair_force_cm(f, a, b, w * dx, w * dy, w * dz)
-            else:
-                bits |= 1 << k
+        e, bits = linear_pairs_cm(x, f, nodes, i, w, lq, e)
         if bits:
             # out of the hot loop: inlined here the branch slowed the loop by 0.3 ms
             ep = _pressed_pairs(x, nodes, i, bits, w, stiff[i], sig_n, tau_min2, f)

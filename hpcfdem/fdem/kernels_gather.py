@@ -59,8 +59,8 @@ from numba import njit
 
 from .cohesive_pair import (
     add_pair_force,
-    add_pair_force_cm,
     intact_stays_elastic,
+    linear_pairs_cm,
     pair_law,
     pair_law_values,
     pair_opening_cm,
@@ -284,39 +284,13 @@ def _pressed_pairs_slots(x, nodes, i, bits, w, K, sig_n, tau_min2, frow, F, dire
     return e
 
 
-@njit(cache=True, fastmath=True, inline="always")
-def _linear_pairs_plain(xt, ft, nodes, i, w, lq, e):
-    """K Δ of the pairs of slot i within the linear range, straight into ft (3, n);
-    returns (e plus their elastic energy [J], pair by pair as the serial kernel adds it;
-    bit mask of the pairs out of the range)."""
-    bits = 0
-    for k in range(3):
-        a = nodes[i, k]
-        b = nodes[i, 3 + k]
-        dx = xt[0, b] - xt[0, a]
-        dy = xt[1, b] - xt[1, a]
-        dz = xt[2, b] - xt[2, a]
-        s2 = dx * dx + dy * dy + dz * dz
-        if s2 <= lq:
-            e += 0.5 * w * s2
-            add_pair_force_cm(ft, a, b, w * dx, w * dy, w * dz)
-        else:
-            bits |= 1 << k
-    return e, bits
-
-
 @njit(cache=True, fastmath=True)
 def _linear_pairs_delivered(x, nodes, i, w, lq, frow, F, direct, f, e):
-    """:func:`_linear_pairs_plain` for a slot with a row in F (:func:`_deliver`, category
-    0); x, f : (n, 3)."""
-    xt = x.T
+    """:func:`hpcfdem.fdem.cohesive_pair.linear_pairs_cm` for a slot with a row in F
+    (:func:`_deliver`, category 0); x, f : (n, 3)."""
     bits = 0
     for k in range(3):
-        a = nodes[i, k]
-        b = nodes[i, 3 + k]
-        dx = xt[0, b] - xt[0, a]
-        dy = xt[1, b] - xt[1, a]
-        dz = xt[2, b] - xt[2, a]
+        a, b, dx, dy, dz = pair_opening_cm(x.T, nodes, i, k)
         s2 = dx * dx + dy * dy + dz * dz
         if s2 <= lq:
             e += 0.5 * w * s2
@@ -366,7 +340,7 @@ def linear_pair_forces_slots(x, nodes, wk, lim, stiff, sig_n, tau_min2, slots, f
         # hoisted (measured in one process). The slots with a row in F go to a kernel
         # out of line: inlined, that path slowed the plain slots too (1.69 -> 1.54 ms)
         if frow[i] < 0:
-            e, bits = _linear_pairs_plain(xt, ft, nodes, i, w, lq, e)
+            e, bits = linear_pairs_cm(xt, ft, nodes, i, w, lq, e)
         else:
             e, bits = _linear_pairs_delivered(x, nodes, i, w, lq, frow, F, direct, f, e)
         if bits:
