@@ -338,7 +338,8 @@ def linear_pair_forces_slots(x, nodes, wk, lim, stiff, sig_n, tau_min2, slots, f
         # _deliver it is reloaded after every store (f may alias it for LLVM); this
         # kernel on the 82 157 slots of sphere_5120 on 1 rank: 11.2 ms that way, 2.8 ms
         # hoisted (measured in one process). The slots with a row in F go to a kernel
-        # out of line: inlined, that path slowed the plain slots too (1.69 -> 1.54 ms)
+        # out of line: inlined, that path slowed the plain slots too (1.57 -> 1.38 ms
+        # moved out, the 82 157 slots of sphere_5120, every slot plain)
         if frow[i] < 0:
             e, bits = linear_pairs_cm(xt, ft, nodes, i, w, lq, e)
         else:
