@@ -18,7 +18,7 @@ prepare_mesh(scene, mesh=None) -> TetMesh        normalised, Morton-ordered grai
 Stepper(state, scene)                            the phases, the ledger, the platens
 CrushResult                                      what a run returns
 run(stepper, max_steps=None, hooks=()) -> CrushResult   (summary["phase_s"]: s per phase)
-run_steps(stepper, max_steps, ledger, on_record, barrier=None) -> StepHistory   the loop
+run_steps(stepper, max_steps, ledger, hooks=(), barrier=None) -> StepHistory   the loop
 phase_timers(stepper)                            with-block: per-phase wall clocks on
 crush(scene, mesh=None, hooks=(), max_steps=None) -> CrushResult   the one-call API
 """
@@ -532,12 +532,13 @@ class StepHistory:
     phase_s: dict
 
 
-def run_steps(stepper, max_steps: int | None, ledger, on_record, barrier=None) -> StepHistory:
+def run_steps(stepper, max_steps: int | None, ledger, hooks=(), barrier=None) -> StepHistory:
     """The time loop of one run, serial or over ranks: step to the scene's stop criterion
     (or ``max_steps``), keep the force curve, and at every ``output.record_every`` steps
-    check the state, record ``ledger()`` (an EnergyLedger) and call ``on_record()``.
-    ``barrier`` (a callable) runs before the clock starts. Phase timers are on for the
-    loop (:func:`phase_timers`)."""
+    check the state, record ``ledger()`` (an EnergyLedger) and call the hooks'
+    ``on_record(stepper)`` (a hook without one is skipped). ``barrier`` (a callable) runs
+    before the clock starts. Phase timers are on for the loop (:func:`phase_timers`)."""
+    recorders = [h.on_record for h in hooks if hasattr(h, "on_record")]
     sc = stepper.scene
     p = sc.platens
     n_max = int(np.ceil(p.max_displacement / stepper.d_step)) + 1
@@ -577,7 +578,8 @@ def run_steps(stepper, max_steps: int | None, ledger, on_record, barrier=None) -
                 rec["n_failed_pairs"].append(stepper.failed_pairs)
                 for k, val in ledger().as_dict().items():
                     rec[k].append(val)
-                on_record()
+                for on_record in recorders:
+                    on_record(stepper)
             if (p.stop_force_fraction > 0 and f_peak > 0 and n > n_peak
                     and stepper.f_top < p.stop_force_fraction * f_peak):
                 break
@@ -594,12 +596,7 @@ def run(stepper: Stepper, max_steps: int | None = None, hooks=()) -> CrushResult
     """
     for h in hooks:
         getattr(h, "on_start", lambda s: None)(stepper)
-
-    def on_record():
-        for h in hooks:
-            getattr(h, "on_record", lambda s: None)(stepper)
-
-    hist = run_steps(stepper, max_steps, lambda: stepper.ledger, on_record)
+    hist = run_steps(stepper, max_steps, lambda: stepper.ledger, hooks)
     st = stepper.state
     res = crush_result(
         stepper, hist.disp, hist.ftop, hist.fbot, hist.rec, hist.n_done, hist.wall,

@@ -111,12 +111,7 @@ def run_parallel(stepper: ParallelStepper, max_steps: int | None = None, hooks=(
     """
     comm = stepper.comm
     rank = comm.Get_rank()
-
-    def on_record():
-        for h in hooks:
-            h.on_record(stepper)
-
-    hist = run_steps(stepper, max_steps, stepper.global_ledger, on_record, comm.Barrier)
+    hist = run_steps(stepper, max_steps, stepper.global_ledger, hooks, comm.Barrier)
     wall = comm.allreduce(hist.wall, op=_op("MAX"))
     phases = comm.gather(hist.phase_s, root=0)
     led = stepper.global_ledger()
