@@ -284,20 +284,56 @@ def _pressed_pairs_slots(x, nodes, i, bits, w, K, sig_n, tau_min2, frow, F, dire
     return e
 
 
-@njit(cache=True, fastmath=True)
-def _linear_pairs_delivered(x, nodes, i, w, lq, frow, F, direct, f, e):
-    """:func:`hpcfdem.fdem.cohesive_pair.linear_pairs_cm` for a slot with a row in F
-    (:func:`_deliver`, category 0); x, f : (n, 3)."""
+@njit(cache=True, fastmath=True, inline="always")
+def _deliver_row_cm(ft, F, direct, r, i, k, na, nb, wx, wy, wz):
+    """:func:`_deliver` for pair k of slot i, which has row r ≥ 0 of F, category 0, with
+    f a component-major (3, n) array."""
+    da = direct[i, k]
+    db = direct[i, 3 + k]
+    if da:
+        ft[0, na] += wx
+        ft[1, na] += wy
+        ft[2, na] += wz
+    if db:
+        ft[0, nb] -= wx
+        ft[1, nb] -= wy
+        ft[2, nb] -= wz
+    if not (da and db):
+        F[r, k, 0] = wx
+        F[r, k, 1] = wy
+        F[r, k, 2] = wz
+        F[r, k, 3] = 0.0
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _linear_pairs_delivered(xt, ft, nodes, i, w, lq, r, F, direct, e):
+    """:func:`hpcfdem.fdem.cohesive_pair.linear_pairs_cm` for slot i, which has row r of F
+    (:func:`_deliver_row_cm`, category 0); xt, ft : (3, n)."""
     bits = 0
     for k in range(3):
-        a, b, dx, dy, dz = pair_opening_cm(x.T, nodes, i, k)
+        a, b, dx, dy, dz = pair_opening_cm(xt, nodes, i, k)
         s2 = dx * dx + dy * dy + dz * dz
         if s2 <= lq:
             e += 0.5 * w * s2
-            _deliver(f, F, direct, frow, i, k, a, b, w * dx, w * dy, w * dz, 0.0)
+            _deliver_row_cm(ft, F, direct, r, i, k, a, b, w * dx, w * dy, w * dz)
         else:
             bits |= 1 << k
     return e, bits
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _flag_or_press(x, nodes, i, bits, w, K, sig_n, tau_min2, frow, F, direct, f, viol, e,
+                   nv):
+    """Slot i has pairs out of the linear range (``bits``): the pressed-face test keeps
+    them elastic (their energy added to e) or the slot is flagged for the full law
+    (viol[i] = bits, nv + 1). The test itself stays out of line: inlined into the loop it
+    took the kernel from 2.9 to 4.8 ms on the 82 157 slots of sphere_5120 (one process,
+    A/B). Returns (e, nv)."""
+    ep = _pressed_pairs_slots(x, nodes, i, bits, w, K, sig_n, tau_min2, frow, F, direct, f)
+    if ep < 0.0:
+        viol[i] = bits
+        return e, nv + 1
+    return e + ep, nv
 
 
 @njit(cache=True, fastmath=True)
@@ -326,34 +362,47 @@ def linear_pair_forces_slots(x, nodes, wk, lim, stiff, sig_n, tau_min2, slots, f
     xt = x.T
     ft = f.T
     m = slots.shape[0]
-    for q in range(m):
-        if ahead > 0 and q + ahead < m:
-            prefetch_linear_side_b(xt, ft, nodes, lim, slots[q + ahead])
-        i = slots[q]
-        lq = lim[i]
-        if lq < 0.0:
-            continue
-        w = wk[i]
-        # the flag read once per slot, before the stores into f: read per pair inside
-        # _deliver it is reloaded after every store (f may alias it for LLVM); this
-        # kernel on the 82 157 slots of sphere_5120 on 1 rank: 11.2 ms that way, 2.8 ms
-        # hoisted (measured in one process). The slots with a row in F go to a kernel
-        # out of line: inlined, that path slowed the plain slots too (1.57 -> 1.38 ms
-        # moved out, the 82 157 slots of sphere_5120, every slot plain)
-        if frow[i] < 0:
-            e, bits = linear_pairs_cm(xt, ft, nodes, i, w, lq, e)
-        else:
-            e, bits = _linear_pairs_delivered(x, nodes, i, w, lq, frow, F, direct, f, e)
-        if bits:
-            # out of the loop, as in the serial kernel: inlined here it took the kernel
-            # from 2.9 to 4.8 ms on the 82 157 slots of sphere_5120 (one process, A/B)
-            ep = _pressed_pairs_slots(x, nodes, i, bits, w, stiff[i], sig_n, tau_min2,
-                                      frow, F, direct, f)
-            if ep < 0.0:
-                viol[i] = bits
-                nv += 1
-            else:
-                e += ep
+    q = 0
+    # The list is walked as alternating runs of plain slots and of slots with a row in F,
+    # each run in its own inner loop, in list order (every node keeps the serial order).
+    # frow is read once per slot, before the stores into f: read per pair it is reloaded
+    # after every store (f may alias it for LLVM: 11.2 against 2.8 ms on the 82 157
+    # slots of sphere_5120 on 1 rank). Both paths in one loop body made the plain slots
+    # 14 % slower (1.57 against 1.38 ms on those slots, every one plain); the row path
+    # called out of line instead cost ~100 ns per row slot in the call (2 ranks,
+    # sphere_5120, one rank's 40 524 interior slots of which 1 713 have a row: 866 ->
+    # 717 µs; its 543 halo slots, all with a row: 80 -> 17 µs; one rank, every slot
+    # plain: 1.58 -> 1.56 ms; medians of 25 interleaved rounds, the same doubles).
+    while q < m:
+        while q < m:  # a run of plain slots: the serial scatter
+            i = slots[q]
+            if frow[i] >= 0:
+                break
+            if ahead > 0 and q + ahead < m:
+                prefetch_linear_side_b(xt, ft, nodes, lim, slots[q + ahead])
+            q += 1
+            lq = lim[i]
+            if lq < 0.0:
+                continue
+            e, bits = linear_pairs_cm(xt, ft, nodes, i, wk[i], lq, e)
+            if bits:
+                e, nv = _flag_or_press(x, nodes, i, bits, wk[i], stiff[i], sig_n, tau_min2,
+                                       frow, F, direct, f, viol, e, nv)
+        while q < m:  # a run of slots with a row in F
+            i = slots[q]
+            r = frow[i]
+            if r < 0:
+                break
+            if ahead > 0 and q + ahead < m:
+                prefetch_linear_side_b(xt, ft, nodes, lim, slots[q + ahead])
+            q += 1
+            lq = lim[i]
+            if lq < 0.0:
+                continue
+            e, bits = _linear_pairs_delivered(xt, ft, nodes, i, wk[i], lq, r, F, direct, e)
+            if bits:
+                e, nv = _flag_or_press(x, nodes, i, bits, wk[i], stiff[i], sig_n, tau_min2,
+                                       frow, F, direct, f, viol, e, nv)
     return e, nv
 
 
