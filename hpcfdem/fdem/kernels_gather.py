@@ -459,21 +459,39 @@ def gather_forces_by_category(F, ptr, row, k, sign, f, nodes):
     of row, k, sign, with row the node's slots' rows in F. Read through the plan's
     CSR over every owned node and a row of F per slot, the gather of sphere_5120 on 2
     ranks took 0.70–0.85 ms with cold caches; compact, 0.36–0.44 ms (2 600 nodes, 7 600
-    entries per rank)."""
+    entries per rank). Category 0 is summed in the pass that finds whether a node has
+    entries of the other two, which most nodes have not: one pass where there were three
+    (the same 2-rank gather, 300 steps in, 98 % of the entries of category 0: 45 + 56 ->
+    27 + 33 µs per step for the two lists; 6 000 steps in, 60 %: 43 + 56 -> 36 + 48 µs;
+    medians of 31 interleaved rounds on rank 0, the same doubles)."""
     for q in range(nodes.shape[0]):
         n = nodes[q]
         fx = f[n, 0]
         fy = f[n, 1]
         fz = f[n, 2]
-        for cat in range(3):
-            for e in range(ptr[q], ptr[q + 1]):
-                s = row[e]
-                j = k[e]
-                if F[s, j, 3] == cat:
-                    g = sign[e]
-                    fx += g * F[s, j, 0]
-                    fy += g * F[s, j, 1]
-                    fz += g * F[s, j, 2]
+        # category 0 (the linear kernel's) in the same pass that finds whether the node
+        # has entries of the other two at all: most nodes have none, one pass, not three
+        later = False
+        for e in range(ptr[q], ptr[q + 1]):
+            s = row[e]
+            j = k[e]
+            if F[s, j, 3] == 0.0:
+                g = sign[e]
+                fx += g * F[s, j, 0]
+                fy += g * F[s, j, 1]
+                fz += g * F[s, j, 2]
+            else:
+                later = True
+        if later:
+            for cat in range(1, 3):
+                for e in range(ptr[q], ptr[q + 1]):
+                    s = row[e]
+                    j = k[e]
+                    if F[s, j, 3] == cat:
+                        g = sign[e]
+                        fx += g * F[s, j, 0]
+                        fy += g * F[s, j, 1]
+                        fz += g * F[s, j, 2]
         f[n, 0] = fx
         f[n, 1] = fy
         f[n, 2] = fz

@@ -176,7 +176,9 @@ def test_compact_gather_adds_by_category_in_plan_order(grain, nranks):
         frow = np.full(d.state.n_interfaces, -1, np.int32)
         frow[has_row] = np.arange(int(has_row.sum()), dtype=np.int32)
         F = rng.standard_normal((int(has_row.sum()), 3, 4))
-        F[:, :, 3] = rng.integers(0, 3, F.shape[:2])
+        # every category mixed, then the linear regime's case (category 0 only: the
+        # kernel's one-pass path)
+        F[:, :, 3] = rng.integers(0, 3, F.shape[:2]) if d is doms[0] else 0.0
         f0 = np.asfortranarray(rng.standard_normal((d.state.n_nodes, 3)))
         ref = f0.copy()
         for n in gathered:
