@@ -48,12 +48,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .cohesive_pair import (
-    add_pair_force_cm,
-    linear_pairs_cm,
-    pair_opening_cm,
-    pressed_intact_stays_elastic,
-)
+from .cohesive_pair import linear_pairs_cm, pressed_pairs_cm
 from .kernels_gather import interface_forces_blocks
 from .prefetch import AHEAD, prefetch_linear_side_b
 
@@ -138,36 +133,13 @@ def linear_pair_forces(x, nodes, wk, lim, stiff, sig_n, tau_min2, f, viol, ahead
         e, bits = linear_pairs_cm(x, f, nodes, i, w, lq, e)
         if bits:
             # out of the hot loop: inlined here the branch slowed the loop by 0.3 ms
-            ep = _pressed_pairs(x, nodes, i, bits, w, stiff[i], sig_n, tau_min2, f)
+            ep = pressed_pairs_cm(x, nodes, i, bits, w, stiff[i], sig_n, tau_min2, f)
             if ep < 0.0:
                 viol[i] = bits
                 nv += 1
             else:
                 e += ep
     return e, nv
-
-
-@njit(cache=True, fastmath=True)
-def _pressed_pairs(x, nodes, i, bits, w, K, sig_n, tau_min2, f):
-    """The flagged pairs ``bits`` of intact interface i, when the normal-based test shows
-    that it cannot initiate: their K Δ forces added into f (a node is in one pair of the
-    interface, so adding them after its other pairs keeps each node's order), and their
-    elastic energy returned [J]; −1 (nothing added) when the test fails. x, f : (3, n).
-
-    The per-slot kernel has its own copy (``kernels_gather._pressed_pairs_slots``, which
-    delivers through the slot flags): one helper for both, called with the serial step's
-    all-direct flags, made this kernel 8–15 % slower in three A/B runs."""
-    if not pressed_intact_stays_elastic(x.T, nodes[i, 0], nodes[i, 1], nodes[i, 2],
-                                        nodes[i, 3], nodes[i, 4], nodes[i, 5], K, sig_n,
-                                        tau_min2):
-        return -1.0
-    e = 0.0
-    for k in range(3):
-        if (bits >> k) & 1:
-            a, b, dx, dy, dz = pair_opening_cm(x, nodes, i, k)
-            e += 0.5 * w * (dx * dx + dy * dy + dz * dz)
-            add_pair_force_cm(f, a, b, w * dx, w * dy, w * dz)
-    return e
 
 
 @njit(cache=True)

@@ -65,6 +65,7 @@ from .cohesive_pair import (
     pair_law_values,
     pair_opening_cm,
     pressed_intact_stays_elastic,
+    pressed_pairs_cm,
     shear_frame,
 )
 from .prefetch import AHEAD, prefetch_face_rows, prefetch_linear_side_b, prefetch_read
@@ -269,7 +270,7 @@ def add_mapped(f, src, dst_rows, src_rows):
 
 @njit(cache=True, fastmath=True)
 def _pressed_pairs_slots(x, nodes, i, bits, w, K, sig_n, tau_min2, frow, F, direct, f):
-    """:func:`hpcfdem.fdem.kernels_cohesive._pressed_pairs` for slot i of a rank,
+    """:func:`hpcfdem.fdem.cohesive_pair.pressed_pairs_cm` for slot i of a rank,
     delivering with category 0; x, f : (n, 3). Returns the energy [J], or −1."""
     if not pressed_intact_stays_elastic(x, nodes[i, 0], nodes[i, 1], nodes[i, 2],
                                         nodes[i, 3], nodes[i, 4], nodes[i, 5], K, sig_n,
@@ -321,15 +322,11 @@ def _linear_pairs_delivered(xt, ft, nodes, i, w, lq, r, F, direct, e):
     return e, bits
 
 
-@njit(cache=True, fastmath=True, inline="always")
-def _flag_or_press(x, nodes, i, bits, w, K, sig_n, tau_min2, frow, F, direct, f, viol, e,
-                   nv):
-    """Slot i has pairs out of the linear range (``bits``): the pressed-face test keeps
-    them elastic (their energy added to e) or the slot is flagged for the full law
-    (viol[i] = bits, nv + 1). The test itself stays out of line: inlined into the loop it
-    took the kernel from 2.9 to 4.8 ms on the 82 157 slots of sphere_5120 (one process,
-    A/B). Returns (e, nv)."""
-    ep = _pressed_pairs_slots(x, nodes, i, bits, w, K, sig_n, tau_min2, frow, F, direct, f)
+@njit(cache=True, inline="always")
+def _flag_or_add(ep, viol, i, bits, e, nv):
+    """After the pressed-face test of slot i (``ep``: the energy of its pairs ``bits``, or
+    −1 when the test failed): (e + ep, nv), or the slot flagged for the full law
+    (viol[i] = bits) and (e, nv + 1)."""
     if ep < 0.0:
         viol[i] = bits
         return e, nv + 1
@@ -385,9 +382,10 @@ def linear_pair_forces_slots(x, nodes, wk, lim, stiff, sig_n, tau_min2, slots, f
             if lq < 0.0:
                 continue
             e, bits = linear_pairs_cm(xt, ft, nodes, i, wk[i], lq, e)
-            if bits:
-                e, nv = _flag_or_press(x, nodes, i, bits, wk[i], stiff[i], sig_n, tau_min2,
-                                       frow, F, direct, f, viol, e, nv)
+            if bits:  # every node direct: the serial kernel's test and scatter
+                ep = pressed_pairs_cm(xt, nodes, i, bits, wk[i], stiff[i], sig_n, tau_min2,
+                                      ft)
+                e, nv = _flag_or_add(ep, viol, i, bits, e, nv)
         while q < m:  # a run of slots with a row in F
             i = slots[q]
             r = frow[i]
@@ -401,8 +399,9 @@ def linear_pair_forces_slots(x, nodes, wk, lim, stiff, sig_n, tau_min2, slots, f
                 continue
             e, bits = _linear_pairs_delivered(xt, ft, nodes, i, wk[i], lq, r, F, direct, e)
             if bits:
-                e, nv = _flag_or_press(x, nodes, i, bits, wk[i], stiff[i], sig_n, tau_min2,
-                                       frow, F, direct, f, viol, e, nv)
+                ep = _pressed_pairs_slots(x, nodes, i, bits, wk[i], stiff[i], sig_n,
+                                          tau_min2, frow, F, direct, f)
+                e, nv = _flag_or_add(ep, viol, i, bits, e, nv)
     return e, nv
 
 
