@@ -369,7 +369,10 @@ def linear_pair_forces_slots(x, nodes, wk, lim, stiff, sig_n, tau_min2, slots, f
     # called out of line instead cost ~100 ns per row slot in the call (2 ranks,
     # sphere_5120, one rank's 40 524 interior slots of which 1 713 have a row: 866 ->
     # 717 µs; its 543 halo slots, all with a row: 80 -> 17 µs; one rank, every slot
-    # plain: 1.58 -> 1.56 ms; medians of 25 interleaved rounds, the same doubles).
+    # plain: 1.58 -> 1.56 ms; medians of 25 interleaved rounds, the same doubles). The
+    # plain runs test pressed faces with the serial kernel's helper (3 arrays): through
+    # the F-delivering copy (6 arrays) the 8 514 pressed interfaces of the loaded grain
+    # (sphere_5120 after 6 000 steps) kept the kernel at 2.35 ms on one rank, 1.84 now.
     while q < m:
         while q < m:  # a run of plain slots: the serial scatter
             i = slots[q]
