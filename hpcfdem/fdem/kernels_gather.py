@@ -93,21 +93,29 @@ def _deliver(f, F, direct, frow, i, k, na, nb, wx, wy, wz, cat):
     if r < 0:
         add_pair_force(f, na, nb, wx, wy, wz)
     else:
-        da = direct[i, k]
-        db = direct[i, 3 + k]
-        if da:
-            f[na, 0] += wx
-            f[na, 1] += wy
-            f[na, 2] += wz
-        if db:
-            f[nb, 0] -= wx
-            f[nb, 1] -= wy
-            f[nb, 2] -= wz
-        if not (da and db):
-            F[r, k, 0] = wx
-            F[r, k, 1] = wy
-            F[r, k, 2] = wz
-            F[r, k, 3] = cat
+        _deliver_row_cm(f.T, F, direct, r, i, k, na, nb, wx, wy, wz, cat)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _deliver_row_cm(ft, F, direct, r, i, k, na, nb, wx, wy, wz, cat):
+    """The force of pair k of slot i, which has row r ≥ 0 of F: into the component-major
+    (3, n) ft at each direct node, into F[r, k] with category ``cat`` unless both nodes
+    are direct."""
+    da = direct[i, k]
+    db = direct[i, 3 + k]
+    if da:
+        ft[0, na] += wx
+        ft[1, na] += wy
+        ft[2, na] += wz
+    if db:
+        ft[0, nb] -= wx
+        ft[1, nb] -= wy
+        ft[2, nb] -= wz
+    if not (da and db):
+        F[r, k, 0] = wx
+        F[r, k, 1] = wy
+        F[r, k, 2] = wz
+        F[r, k, 3] = cat
 
 
 @njit(cache=True, inline="always")
@@ -286,27 +294,6 @@ def _pressed_pairs_slots(x, nodes, i, bits, w, K, sig_n, tau_min2, frow, F, dire
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def _deliver_row_cm(ft, F, direct, r, i, k, na, nb, wx, wy, wz):
-    """:func:`_deliver` for pair k of slot i, which has row r ≥ 0 of F, category 0, with
-    f a component-major (3, n) array."""
-    da = direct[i, k]
-    db = direct[i, 3 + k]
-    if da:
-        ft[0, na] += wx
-        ft[1, na] += wy
-        ft[2, na] += wz
-    if db:
-        ft[0, nb] -= wx
-        ft[1, nb] -= wy
-        ft[2, nb] -= wz
-    if not (da and db):
-        F[r, k, 0] = wx
-        F[r, k, 1] = wy
-        F[r, k, 2] = wz
-        F[r, k, 3] = 0.0
-
-
-@njit(cache=True, fastmath=True, inline="always")
 def _linear_pairs_delivered(xt, ft, nodes, i, w, lq, r, F, direct, e):
     """:func:`hpcfdem.fdem.cohesive_pair.linear_pairs_cm` for slot i, which has row r of F
     (:func:`_deliver_row_cm`, category 0); xt, ft : (3, n)."""
@@ -316,7 +303,7 @@ def _linear_pairs_delivered(xt, ft, nodes, i, w, lq, r, F, direct, e):
         s2 = dx * dx + dy * dy + dz * dz
         if s2 <= lq:
             e += 0.5 * w * s2
-            _deliver_row_cm(ft, F, direct, r, i, k, a, b, w * dx, w * dy, w * dz)
+            _deliver_row_cm(ft, F, direct, r, i, k, a, b, w * dx, w * dy, w * dz, 0.0)
         else:
             bits |= 1 << k
     return e, bits
@@ -373,6 +360,8 @@ def linear_pair_forces_slots(x, nodes, wk, lim, stiff, sig_n, tau_min2, slots, f
     # plain runs test pressed faces with the serial kernel's helper (3 arrays): through
     # the F-delivering copy (6 arrays) the 8 514 pressed interfaces of the loaded grain
     # (sphere_5120 after 6 000 steps) kept the kernel at 2.35 ms on one rank, 1.84 now.
+    # The two loops' heads (prefetch, lim) stay written out: moved into an inlined helper
+    # returning lim[i], they made the kernel 2.45 against 0.76 ms (one rank of two).
     while q < m:
         while q < m:  # a run of plain slots: the serial scatter
             i = slots[q]
@@ -471,29 +460,23 @@ def gather_forces_by_category(F, ptr, row, k, sign, f, nodes):
         fx = f[n, 0]
         fy = f[n, 1]
         fz = f[n, 2]
-        # category 0 (the linear kernel's) in the same pass that finds whether the node
-        # has entries of the other two at all: most nodes have none, one pass, not three
+        # category 0 (the linear kernel's) in the pass that finds whether the node has
+        # entries of the other two at all: most nodes have none, one pass, not three
         later = False
-        for e in range(ptr[q], ptr[q + 1]):
-            s = row[e]
-            j = k[e]
-            if F[s, j, 3] == 0.0:
-                g = sign[e]
-                fx += g * F[s, j, 0]
-                fy += g * F[s, j, 1]
-                fz += g * F[s, j, 2]
-            else:
-                later = True
-        if later:
-            for cat in range(1, 3):
-                for e in range(ptr[q], ptr[q + 1]):
-                    s = row[e]
-                    j = k[e]
-                    if F[s, j, 3] == cat:
-                        g = sign[e]
-                        fx += g * F[s, j, 0]
-                        fy += g * F[s, j, 1]
-                        fz += g * F[s, j, 2]
+        for cat in range(3):
+            if cat > 0 and not later:
+                break
+            for e in range(ptr[q], ptr[q + 1]):
+                s = row[e]
+                j = k[e]
+                c = F[s, j, 3]
+                if c == cat:
+                    g = sign[e]
+                    fx += g * F[s, j, 0]
+                    fy += g * F[s, j, 1]
+                    fz += g * F[s, j, 2]
+                elif cat == 0:
+                    later = True
         f[n, 0] = fx
         f[n, 1] = fy
         f[n, 2] = fz
