@@ -22,7 +22,8 @@ mid_plane_normal(x, a0, a1, a2, b0, b1, b2) -> (nx, ny, nz)
 intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, smin2, sig_n, tau_min2) -> bool
 pressed_intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, sig_n, tau_min2) -> bool
 pressed_pairs_cm(x, nodes, i, bits, w, K, sig_n, tau_min2, f) -> energy or −1
-    the flagged pairs of a pressed intact interface (not inlined: the rare path)
+    the flagged pairs of a pressed intact interface, out of line (the DD plain slots);
+    pressed_pairs_inline is the same function inlined (the serial linear kernel)
 """
 
 from __future__ import annotations
@@ -283,20 +284,22 @@ def pressed_intact_stays_elastic(x, a0, a1, a2, b0, b1, b2, K, sig_n, tau_min2):
     return True
 
 
-@njit(cache=True, fastmath=True)
-def pressed_pairs_cm(x, nodes, i, bits, w, K, sig_n, tau_min2, f):
+def _pressed_pairs(x, nodes, i, bits, w, K, sig_n, tau_min2, f):
     """The flagged pairs ``bits`` of intact interface i, when the normal-based test
     (:func:`pressed_intact_stays_elastic`) shows that it cannot initiate: their K Δ forces
     added into f (a node is in one pair of the interface, so adding them after its other
     pairs keeps each node's order), and their elastic energy returned [J]; −1 (nothing
     added) when the test fails. x, f : (3, n); w = A₀/3 · K [N/m]; K [Pa/m].
 
-    Not inlined: the linear kernels call it for the few interfaces out of their range
-    (inlined into the serial kernel's loop, the branch slowed the loop by 0.3 ms). The
-    serial kernel and the plain slots of a rank (every node direct) share it; a slot with
-    a row in F has its own copy (``kernels_gather._pressed_pairs_slots``), which
-    delivers through F: one helper for both, called with the serial step's all-direct
-    flags, made the serial kernel 8–15 % slower in three A/B runs."""
+    Compiled twice from this one definition: inlined (``pressed_pairs_inline``) into the
+    serial linear kernel, out of line (``pressed_pairs_cm``) in the plain slots of a
+    rank (every node direct). Measured on sphere_5120 after 6 000 steps (8 514 pressed
+    interfaces per step), one process, medians of 25 interleaved rounds, the same
+    doubles (2026-12-22 08:20): inlined, the serial kernel 1.48 → 1.36 ms, the slot
+    kernel on one rank 1.60 → 1.74 ms; after 300 steps neither changes. A slot with a
+    row in F has its own copy (``kernels_gather._pressed_pairs_slots``), which delivers
+    through F: one helper for both, called with the serial step's all-direct flags, made
+    the serial kernel 8–15 % slower in three A/B runs."""
     if not pressed_intact_stays_elastic(x.T, nodes[i, 0], nodes[i, 1], nodes[i, 2],
                                         nodes[i, 3], nodes[i, 4], nodes[i, 5], K, sig_n,
                                         tau_min2):
@@ -308,3 +311,7 @@ def pressed_pairs_cm(x, nodes, i, bits, w, K, sig_n, tau_min2, f):
             e += 0.5 * w * (dx * dx + dy * dy + dz * dz)
             add_pair_force_cm(f, a, b, w * dx, w * dy, w * dz)
     return e
+
+
+pressed_pairs_cm = njit(cache=True, fastmath=True)(_pressed_pairs)
+pressed_pairs_inline = njit(fastmath=True, inline="always")(_pressed_pairs)

@@ -48,7 +48,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .cohesive_pair import linear_pairs_cm, pressed_pairs_cm
+from .cohesive_pair import linear_pairs_cm, pressed_pairs_inline
 from .kernels_gather import interface_forces_blocks
 from .prefetch import AHEAD, prefetch_linear_side_b
 
@@ -132,8 +132,7 @@ def linear_pair_forces(x, nodes, wk, lim, stiff, sig_n, tau_min2, f, viol, ahead
         w = wk[i]
         e, bits = linear_pairs_cm(x, f, nodes, i, w, lq, e)
         if bits:
-            # out of the hot loop: inlined here the branch slowed the loop by 0.3 ms
-            ep = pressed_pairs_cm(x, nodes, i, bits, w, stiff[i], sig_n, tau_min2, f)
+            ep = pressed_pairs_inline(x, nodes, i, bits, w, stiff[i], sig_n, tau_min2, f)
             if ep < 0.0:
                 viol[i] = bits
                 nv += 1
