@@ -295,7 +295,7 @@ def _pressed_pairs(x, nodes, i, bits, w, K, sig_n, tau_min2, f):
     serial linear kernel, out of line (``pressed_pairs_cm``) in the plain slots of a
     rank (every node direct). Measured on sphere_5120 after 6 000 steps (8 514 pressed
     interfaces per step), one process, medians of 25 interleaved rounds, the same
-    doubles (2026-12-22 08:20): inlined, the serial kernel 1.48 → 1.36 ms, the slot
+    doubles (2026-12-22 08:06): inlined, the serial kernel 1.48 → 1.36 ms, the slot
     kernel on one rank 1.60 → 1.74 ms; after 300 steps neither changes. A slot with a
     row in F has its own copy (``kernels_gather._pressed_pairs_slots``), which delivers
     through F: one helper for both, called with the serial step's all-direct flags, made
