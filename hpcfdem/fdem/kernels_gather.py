@@ -357,9 +357,11 @@ def linear_pair_forces_slots(x, nodes, wk, lim, stiff, sig_n, tau_min2, slots, f
     # sphere_5120, one rank's 40 524 interior slots of which 1 713 have a row: 866 ->
     # 717 µs; its 543 halo slots, all with a row: 80 -> 17 µs; one rank, every slot
     # plain: 1.58 -> 1.56 ms; medians of 25 interleaved rounds, the same doubles). The
-    # plain runs test pressed faces with the serial kernel's helper (3 arrays): through
-    # the F-delivering copy (6 arrays) the 8 514 pressed interfaces of the loaded grain
-    # (sphere_5120 after 6 000 steps) kept the kernel at 2.35 ms on one rank, 1.84 now.
+    # plain runs test pressed faces with the serial kernel's function (3 arrays), compiled
+    # out of line here (``pressed_pairs_cm``; the serial kernel inlines it, which made
+    # this kernel 1.60 -> 1.74 ms on the loaded grain): through the F-delivering copy (6
+    # arrays) the 8 514 pressed interfaces of the loaded grain (sphere_5120 after 6 000
+    # steps) kept the kernel at 2.35 ms on one rank, 1.84 with this function.
     # The two loops' heads (prefetch, lim) stay written out: moved into an inlined helper
     # returning lim[i], they made the kernel 2.45 against 0.76 ms (one rank of two).
     while q < m:
