@@ -5,7 +5,7 @@ Each benchmark is a module ``hpcfdem.bench.<name>`` with ``register(subparsers)`
 
 from __future__ import annotations
 
-BENCHES = ("shapes", "fdem", "kernels", "campaign", "accuracy", "stability", "scene_cost",
+BENCHES = ("shapes", "fdem", "crush", "kernels", "campaign", "accuracy", "stability", "scene_cost",
            "partition")
 
 

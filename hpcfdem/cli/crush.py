@@ -20,6 +20,8 @@ def register(sub, help_: str) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override any scene key, e.g. --set material.E=90e9 (repeatable)")
     p.add_argument("--max-steps", type=int, default=None, help="cap on the number of steps")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress line (default: one on stderr every 5 s)")
     p.add_argument("--partition", default=DEFAULT_PARTITION, choices=PARTITION_METHODS,
                    help="how the grain's tets are split over the ranks of an MPI run "
                         "(default auto: sectors around the loading axis up to 16 ranks, "
@@ -38,7 +40,7 @@ def run(args) -> int:
     import numpy as np
 
     from ..errors import SimulationError
-    from ..fdem.output import SnapshotHook, write_crush_outputs
+    from ..fdem.output import ProgressHook, SnapshotHook, write_crush_outputs
     from ..fdem.scene import load_scene
     from ..fdem.solver import build_stepper
     from ..fdem.solver import run as run_loop
@@ -56,6 +58,8 @@ def run(args) -> int:
             n_max = min(n_max, args.max_steps)
         hooks = ([SnapshotHook(out, scene.output.snapshots, n_max, xdmf=scene.output.xdmf)]
                  if scene.output.snapshots else [])
+        if not getattr(args, "quiet", False):
+            hooks.append(ProgressHook(n_max))
         result = run_loop(stepper, max_steps=args.max_steps, hooks=hooks)
         write_crush_outputs(result, stepper, out, scene)
     finally:

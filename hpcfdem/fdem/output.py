@@ -10,6 +10,7 @@ readable series.
 Public
 ------
 SnapshotHook(out_dir, n_snapshots, max_steps, xdmf=True)   VTU (+ XDMF) snapshots (a hook)
+ProgressHook(max_steps, every_s=5.0, stream=sys.stderr)   a progress line on the root (a hook)
 XdmfSeries(path, points, tets)                  the XDMF time series writer it uses
 write_outputs(result, out_dir, scene, hdf5=True, state=None) -> dict of written paths
 write_crush_outputs(result, stepper, out_dir, scene)   all of it, on any number of ranks
@@ -22,6 +23,8 @@ from __future__ import annotations
 
 import csv
 import json
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -85,6 +88,47 @@ class XdmfSeries:
         """Close the HDF5 file (idempotent)."""
         if self._w.h5_file:
             self._w.h5_file.close()
+
+
+class ProgressHook:
+    """One line on the root process every ``every_s`` seconds of wall time (at record
+    steps): step, platen travel, mean platen force, fragments and the estimated time
+    left, from the steps done against ``max_steps`` at the rate so far."""
+
+    def __init__(self, max_steps: int, every_s: float = 5.0, stream=None):
+        self.max_steps = max(int(max_steps), 1)
+        self.every_s = float(every_s)
+        self.stream = stream if stream is not None else sys.stderr
+        self._t0 = 0.0
+        self._last = 0.0
+
+    def on_start(self, stepper) -> None:
+        self._t0 = self._last = time.perf_counter()
+
+    def on_record(self, stepper) -> None:
+        now = time.perf_counter()
+        if now - self._last < self.every_s:
+            return
+        n_frag = stepper.n_fragments_now()  # same on every process: no message
+        if not stepper.decomposition.is_root:
+            return
+        self._last = now
+        n = stepper.step_index
+        eta = (now - self._t0) / max(n, 1) * (self.max_steps - n)
+        f = 0.5 * (stepper.f_top + stepper.f_bot)
+        print(f"crush: step {n}/{self.max_steps}  disp {stepper.disp * 1e6:.2f} µm  "
+              f"F {f:.2f} N  fragments {n_frag}  ETA {_duration(eta)}",
+              file=self.stream, flush=True)
+
+
+def _duration(s: float) -> str:
+    """``1h02m``, ``3m07s`` or ``12s``."""
+    s = max(int(round(s)), 0)
+    if s >= 3600:
+        return f"{s // 3600}h{(s % 3600) // 60:02d}m"
+    if s >= 60:
+        return f"{s // 60}m{s % 60:02d}s"
+    return f"{s}s"
 
 
 class SnapshotHook:

@@ -95,6 +95,9 @@ class Damping:
 class TimeStep:
     safety: float = 0.5  # fraction of the computed stable step
     dt: float = 0.0  # requested step [s]; may only lower the stable one (0: computed)
+    # selective mass scaling of the vertex-copy modes (fdem.inertia): the share s of the
+    # tets' ω² left to the cohesive node-pair modes, dt ≈ dt_tets/√(1 + s); 0: none
+    pair_mass_scaling: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -143,6 +146,11 @@ class Scene:
             raise ValueError("damping ratios must be ≥ 0")
         if not (0 < self.timestep.safety <= 1):
             raise ValueError("timestep.safety must be in (0, 1]")
+        if self.timestep.pair_mass_scaling < 0:
+            raise ValueError("timestep.pair_mass_scaling must be ≥ 0 (0: no mass scaling)")
+        if self.timestep.pair_mass_scaling > 0 and d.relative_ratio > 0:
+            raise ValueError("damping.relative_ratio > 0 needs the lumped masses: set "
+                             "timestep.pair_mass_scaling = 0, or relative_ratio = 0")
         if self.output.record_every < 1 or self.contact.rebuild_every < 1:
             raise ValueError("output.record_every and contact.rebuild_every must be ≥ 1")
 

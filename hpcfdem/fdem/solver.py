@@ -59,6 +59,7 @@ from .contact import (
 from .damping import apply_relative_damping
 from .decomposition.serial import SerialDecomposition
 from .energy import EnergyLedger, alarm_floor
+from .inertia import scale_pair_modes, scaled_inertia_forces
 from .kernels_integrate import leapfrog_split
 from .kernels_interfaces import (
     interface_forces,
@@ -264,6 +265,7 @@ class Stepper:
         self.max_penetration = 0.0  # deepest node penetration into a platen so far [m]
         self.aborted_reason = ""  # set by run(): why the alarm stopped the run, if it did
         self.first_failure: dict | None = None  # where the first interfaces failed (_where)
+        self._clusters = d.clusters()  # the mass-scaled vertex clusters (fdem.inertia)
         self._pairs: PairTable | None = None  # built at the first split interface phase
         self._law: tuple | None = None  # the full law's arguments (_law_args)
         if not state.shared and not np.array_equal(state.tets[:, 1:2] - state.tets[:, :1],
@@ -486,6 +488,14 @@ class Stepper:
                 "axis_distance_R": [float(r_axis.min()), float(np.median(r_axis))],
                 "platen_distance_R": [float(d_plat.min()), float(np.median(d_plat))]}
 
+    def n_fragments_now(self) -> int:
+        """Fragments at the last contact rebuild (1 before the first failure; the labels
+        of the contact surface's tets, the same on every process)."""
+        if self._frag is None:
+            return 1
+        lab = self._frag[self._frag >= 0]  # a decomposed run labels the surface tets only
+        return int(np.unique(lab).size)
+
     def contact_phase(self) -> None:
         """Fragment contact (nothing before the first failure)."""
         if not self.contact_on:
@@ -506,13 +516,27 @@ class Stepper:
         if view.counts_energy:
             self.ledger.friction += dfc
 
+    def inertia_phase(self) -> tuple[float, float]:
+        """f → M_c M⁻¹ f on the mass-scaled vertex clusters (fdem.inertia), with the
+        corrections of the kinetic energy and mass damping (0, 0 without scaling)."""
+        cl = self._clusters
+        if cl.n_clusters == 0:
+            return 0.0, 0.0
+        s = self.state
+        fr = self.decomposition.remote_copy_forces(s.f)
+        return scaled_inertia_forces(s.f.T, s.v.T, s.mass, fr, cl.ptr, cl.rows, cl.beta,
+                                     cl.mass, cl.counted, cl.momentum,
+                                     self.decomposition.n_owned_nodes, self.dt, self.alpha)
+
     def integrate(self) -> None:
-        """Leapfrog update, dissipation and platen work, then advance the top platen."""
+        """Leapfrog update (of the mass-scaled forces), dissipation and platen work, then
+        advance the top platen."""
         s = self.state
         led = self.ledger
+        dke, ddamp = self.inertia_phase()
         ke, dmass = leapfrog_split(s.x.T, s.v.T, s.f.T, s.inv_m, self.dt, self.alpha)
-        led.kinetic = ke
-        led.damping += dmass + self._p_visc * self.dt
+        led.kinetic = ke + dke
+        led.damping += dmass + ddamp + self._p_visc * self.dt
         if self.step_index > 0:
             led.platen_work += 0.5 * (self._f_top_prev + self.f_top) * self.d_step
         self._f_top_prev = self.f_top
@@ -784,6 +808,7 @@ def build_stepper(scene: Scene, mesh=None, comm=None,
         tm = prepare_mesh(scene, mesh)
         topo = split_for_cohesion(tm) if scene.cohesive.enabled else conforming_topology(tm)
         state = build_state(topo, scene.material, scene.cohesive, scene.platens)
+        scale_pair_modes(state, scene)
         return Stepper(state, scene, tm)
     from .decomposition.ranks import RankDecomposition, decompose
 

@@ -38,6 +38,10 @@ class State:
     Platens: kp (n,) penalty of every node [N/m] (any node may reach a platen: every copy
     of a split surface vertex, the nodes of crack faces), ut (n, 2) [m] friction springs.
     Platens: z_bot, z_top [m] (current planes).
+    Mass scaling of the vertex-copy modes (:mod:`hpcfdem.fdem.inertia`): beta (n,) β of
+    the node's cluster (0: none), cmass (n,) the cluster's mass M [kg]; the stable-step
+    bounds w_platen (n,) of the platen penalty [rad²/s²] (k_p/m unscaled) and
+    contact_inv_m (n,) of a unit contact penalty [1/kg] (1/m unscaled).
     """
 
     x: np.ndarray
@@ -66,8 +70,21 @@ class State:
     ut: np.ndarray
     z_bot: float
     z_top: float
+    beta: np.ndarray | None = None
+    cmass: np.ndarray | None = None
+    w_platen: np.ndarray | None = None
+    contact_inv_m: np.ndarray | None = None
 
     def __post_init__(self):
+        # without mass scaling (inertia.pair_mode_scaling sets these): the lumped bounds
+        if self.beta is None:
+            self.beta = np.zeros(self.mass.shape[0])
+        if self.cmass is None:
+            self.cmass = self.mass.copy()
+        if self.w_platen is None:
+            self.w_platen = self.kp / self.mass
+        if self.contact_inv_m is None:
+            self.contact_inv_m = 1.0 / self.mass
         for name in ("x", "v", "f", "bmat"):
             a = getattr(self, name)
             if not a.flags.f_contiguous:

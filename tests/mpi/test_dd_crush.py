@@ -92,6 +92,22 @@ def test_two_ranks_equal_one_rank_through_fracture(comm, repo_root):
     assert two.summary["phase_s"]["interior"] > 0
 
 
+def test_two_ranks_equal_one_rank_with_pair_mass_scaling(comm, repo_root):
+    """Mass-scaled vertex clusters cut by the partition (fdem.inertia): the remote copies'
+    forces enter each cluster's sum in global order, so the runs stay equal."""
+    cfg = {**FRACTURE, "timestep": {"pair_mass_scaling": 0.25}}
+    out = _runs(comm, repo_root, cfg)
+    if out is None:
+        return
+    two, one, serial = out
+    assert one.summary["n_fragments"] > 10
+    assert serial.summary["dt_s"] == one.summary["dt_s"]
+    _assert_equal_runs(two, one)
+    np.testing.assert_array_equal(one.damage, serial.damage)
+    np.testing.assert_allclose(one.curve["force_top_N"], serial.curve["force_top_N"],
+                               rtol=0, atol=1e-10 * np.abs(serial.curve["force_top_N"]).max())
+
+
 def test_two_ranks_equal_one_rank_real_grain_through_fracture(comm, repo_root):
     """An Ottawa-sand grain (SH coefficients → level-2 geodesic surface → gmsh tets)."""
     from hpcfdem.meshing.tets import mesh_surface

@@ -21,6 +21,8 @@ per-node value (geometry, penalties, masses) is bit-identical to the 1-rank run:
     surface, surface_tet        the local tets' boundary faces (local node ids / tet positions)
     snodes                      owned boundary-face nodes (same order as the serial list)
     kp, ut                      rows ``plan.nodes`` (platen penalty and springs of every node)
+    beta, cmass, w_platen,      rows ``plan.nodes`` (pair-mode mass scaling and its
+    contact_inv_m               step bounds, fdem.inertia)
 
 Set-up cost: every rank builds the global State once (replicated O(t) work and memory,
 ~0.5 KB per tet: ~0.5 GB per rank at 1 M tets) and keeps only its rows; a set-up that
@@ -36,7 +38,7 @@ direct_scatter_mask(plan)                    which slot nodes scatter, which gat
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from types import SimpleNamespace
 
 import numpy as np
@@ -45,7 +47,7 @@ from ...errors import ParallelError
 from ...meshing.cohesive import split_tets
 from ...parallel.halo_plan import HaloPlan, build_plan
 from ..state import State
-from ..timestep import tet_omega
+from ..timestep import scaling_figures, tet_omega
 
 
 @dataclass
@@ -64,6 +66,7 @@ class LocalDomain:
     iface_global, iface_tets_global : (i, 6), (i, 2) the global interface table
     orig_global : (n,) unsplit node id of every global split node
     X_global : (n, 3) reference positions [m], vol_global (t,) reference volumes [m³]
+    scaling : the grain's pair-mode mass scaling figures (timestep.scaling_figures)
     """
 
     state: State
@@ -85,6 +88,7 @@ class LocalDomain:
     orig_global: np.ndarray
     X_global: np.ndarray
     vol_global: np.ndarray
+    scaling: dict = field(default_factory=dict)
 
     @property
     def n_owned(self) -> int:
@@ -180,13 +184,15 @@ def build_domain(gstate: State, topo, part: np.ndarray, rank: int,
         surface_tet_global=np.asarray(topo.surface_tet, np.int64),
         iface_global=gstate.iface, iface_tets_global=gstate.iface_tets,
         orig_global=gstate.orig, X_global=gstate.X, vol_global=gstate.vol,
+        scaling=scaling_figures(gstate.beta, gstate.mass),
     )
 
 
 # which rows of the global State each field keeps ("node", "tet", "iface", "snode")
 _ROW_KIND = {"X": "node", "mass": "node", "orig": "node", "bmat": "tet", "vol": "tet",
              "iface_tets": "iface", "area": "iface", "stiff": "iface", "frame_w": "iface",
-             "dmg": "iface", "slip": "iface", "kp": "node", "ut": "node"}
+             "dmg": "iface", "slip": "iface", "kp": "node", "ut": "node",
+             "beta": "node", "cmass": "node", "w_platen": "node", "contact_inv_m": "node"}
 
 
 def _infer_kind(name: str, val, gstate) -> str | None:
@@ -236,8 +242,8 @@ def nodal_omega_sq(dom: LocalDomain, material, contact_k: float = 0.0):
             np.add.at(w_ext, a, k * (1.0 / ma + 1.0 / np.sqrt(ma * mb)))
             np.add.at(w_ext, b, k * (1.0 / mb + 1.0 / np.sqrt(ma * mb)))
         w_if = w_ext[: s.n_nodes]
-    w_pl = s.kp / s.mass
-    w_c = contact_k / s.mass[:n]
+    w_pl = s.w_platen
+    w_c = contact_k * s.contact_inv_m[:n]
     return {"tets": w_tet, "interfaces": w_if[:n], "platen contact": w_pl[:n],
             "fragment contact": w_c}
 

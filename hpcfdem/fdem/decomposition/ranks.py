@@ -63,6 +63,7 @@ from ...parallel import collectives as coll
 from ...parallel.partition import DEFAULT_PARTITION, partition_tets
 from ..energy import FIELDS, EnergyLedger
 from ..fragments import fragment_labels
+from ..inertia import Clusters
 from ..kernels_slots import (
     add_mapped,
     compact_gather,
@@ -73,13 +74,14 @@ from ..kernels_slots import (
     unpack_slots,
     zero_rows,
 )
-from ..timestep import TimeStepInfo
+from ..timestep import TimeStepInfo, highest_omega_sq
 from .domain import LocalDomain, build_domain, direct_scatter_mask, nodal_omega_sq
 
 TAG_GHOST = 71
 TAG_FORCE = 72
 TAG_FAILED = TAG_FORCE + 10
 TAG_LABEL = TAG_FORCE + 11
+TAG_COPIES = TAG_FORCE + 12
 # ledger fields summed over ranks (platen work is identical on every rank; contact
 # energies are computed redundantly on every rank and counted on rank 0 only)
 _SUMMED = ("kinetic", "strain", "interface_elastic", "platen_penalty", "contact_penalty",
@@ -99,11 +101,13 @@ def decompose(comm, scene, tm, method: str = DEFAULT_PARTITION):
     Every rank builds the global State once and keeps its rows (replicated O(t) set-up).
     """
     from ...meshing.cohesive import split_for_cohesion
+    from ..inertia import scale_pair_modes
     from ..state import build_state
 
     rank = comm.Get_rank()
     topo = split_for_cohesion(tm)
     gstate = build_state(topo, scene.material, scene.cohesive, scene.platens)
+    scale_pair_modes(gstate, scene)
     if rank == 0:
         centroids = gstate.X[gstate.tets].mean(axis=1)
         part, stats = partition_tets(gstate.n_tets, gstate.iface_tets, comm.Get_size(),
@@ -124,23 +128,38 @@ def parallel_stable_time_step(comm, dom: LocalDomain, material, damping_ratio: f
     rank, once). Equal to the 1-rank step bit for bit.
     """
     w = nodal_omega_sq(dom, material, contact_k)
-    total = w["tets"] + w["interfaces"] + w["platen contact"] + w["fragment contact"]
-    if total.size:
-        i = int(np.argmax(total))
-        mine = (float(total[i]), {k: float(a[i]) for k, a in w.items()},
-                float(w["tets"].max()), float(w["interfaces"].max()),
-                float(w["platen contact"].max()))
+    beta = dom.state.beta[: dom.n_owned]
+    w_s = w["interfaces"] / (1.0 + beta)
+    scaled_here = bool(np.any(beta > 0.0))
+    rest = w["tets"] + w["platen contact"] + w["fragment contact"]
+    if rest.size:
+        tot_here, parts_here = highest_omega_sq(w["tets"], w["interfaces"],
+                                                w["platen contact"], w["fragment contact"],
+                                                beta)
+        i = int(np.argmax(rest))
+        mine = (tot_here, parts_here, float(w["tets"].max()), float(w["interfaces"].max()),
+                float(w["platen contact"].max()), scaled_here,
+                (float(rest[i]), {k: float(a[i]) for k, a in w.items()}), float(w_s.max()))
     else:
-        mine = (0.0, {k: 0.0 for k in w}, 0.0, 0.0, 0.0)
+        zero = {k: 0.0 for k in w}
+        mine = (0.0, zero, 0.0, 0.0, 0.0, False, (0.0, zero), 0.0)
     allv = comm.allgather(mine)
     xi = damping_ratio
     shrink = np.sqrt(1.0 + xi * xi) - xi
+    if any(a[5] for a in allv):
+        # mass-scaled pair modes: max over ranks of the rest plus that of the scaled
+        # interface term (timestep.highest_omega_sq), the serial bound
+        best = max(range(len(allv)), key=lambda r: (allv[r][6][0], -r))
+        parts = dict(allv[best][6][1])
+        parts["interfaces"] = max(a[7] for a in allv)
+        tot = float(sum(parts.values()))
+    else:
 
-    def dt_of(t):  # the rank's own stable step (∞ for an empty rank)
-        return 2.0 / np.sqrt(t[0]) * shrink if t[0] > 0 else np.inf
+        def dt_of(t):  # the rank's own stable step (∞ for an empty rank)
+            return 2.0 / np.sqrt(t[0]) * shrink if t[0] > 0 else np.inf
 
-    best = min(range(len(allv)), key=lambda r: (dt_of(allv[r]), r))
-    tot, parts = allv[best][0], allv[best][1]
+        best = min(range(len(allv)), key=lambda r: (dt_of(allv[r]), r))
+        tot, parts = allv[best][0], allv[best][1]
     omega = float(np.sqrt(tot))
     if not np.isfinite(omega) or omega <= 0:
         raise SimulationError(f"time step: bad highest frequency {omega}")
@@ -159,6 +178,7 @@ def parallel_stable_time_step(comm, dom: LocalDomain, material, damping_ratio: f
         "dt_platens_s": float(2.0 / np.sqrt(w_pl)) if w_pl > 0 else None,
         "share_at_critical_node": {k: float(v / tot) for k, v in parts.items()},
         "reduced_over_ranks": len(allv),
+        **dom.scaling,
     }
     return TimeStepInfo(float(dt), float(dt_stable), constraint, omega, comp)
 
@@ -289,6 +309,73 @@ class RankDecomposition:
         """Release the persistent requests (once, after the run)."""
         self._msg.free()
         self._ghost_waits, self._force_waits = [], []
+
+    # ---- mass-scaled vertex clusters (fdem.inertia) -------------------------------------
+    def clusters(self) -> Clusters:
+        """The scaled clusters with a copy on this rank, every copy of each in ascending
+        global id: local rows for the owned ones, entries of the received buffer for the
+        others (from their owners, once per step: :meth:`remote_copy_forces`).
+
+        A cluster's momentum term is counted by the owner of its lowest copy. The send
+        list to rank q is our copies of the clusters that q also holds, ascending global
+        id: q builds the same list for its receive buffer from the same global arrays.
+        """
+        s, dom = self.state, self.dom
+        nt = dom.n_tets
+        n_own = dom.n_owned
+        mine = np.flatnonzero(s.beta[:n_own] > 0.0)
+        o = np.unique(s.orig[mine])
+        g = np.flatnonzero(np.isin(dom.orig_global, o))  # every copy, ascending id
+        g = g[np.argsort(dom.orig_global[g], kind="stable")]
+        owner = dom.part[g % nt]
+        key = dom.orig_global[g]
+        starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]]) if g.size else np.zeros(
+            0, np.int64)
+        ptr = np.r_[starts, g.size].astype(np.int64)
+        peers = sorted(set(owner.tolist()) - {self.rank})
+        rows = np.empty(g.size, np.int64)
+        here = owner == self.rank
+        rows[here] = dom.local_of(g[here])
+        self._copy_peers, self._copy_send, self._copy_recv = [], [], []
+        off = 0
+        recv_parts = []
+        cl_of = np.repeat(np.arange(starts.size), np.diff(ptr))
+        for q in peers:
+            on_q = np.zeros(starts.size, bool)
+            on_q[cl_of[owner == q]] = True
+            theirs = np.flatnonzero(owner == q)  # their copies, received (ascending id)
+            theirs = theirs[np.argsort(g[theirs], kind="stable")]
+            rows[theirs] = -1 - (off + np.arange(theirs.size))
+            off += theirs.size
+            ours = np.flatnonzero(here & on_q[cl_of])
+            ours = np.sort(g[ours])
+            self._copy_peers.append(q)
+            self._copy_send.append((dom.local_of(ours), np.zeros((ours.size, 3))))
+            recv_parts.append(theirs.size)
+        self._copy_buf = np.zeros((off, 3))
+        bounds = np.r_[0, np.cumsum(recv_parts)].astype(np.int64)
+        self._copy_recv = [self._copy_buf[bounds[k]:bounds[k + 1]]
+                           for k in range(len(peers))]
+        first = g[starts]
+        # β and M are per cluster: read them at its first copy held here (one always is)
+        held = np.flatnonzero(rows >= 0)
+        _, at = np.unique(cl_of[held], return_index=True)
+        local_row = rows[held[at]]
+        counted = dom.part[first % nt] == self.rank
+        return Clusters(ptr, rows, s.beta[local_row].copy(), s.cmass[local_row].copy(),
+                        counted, np.zeros((starts.size, 3)), int(mine.size))
+
+    def remote_copy_forces(self, f: np.ndarray) -> np.ndarray:
+        """(r, 3) forces of the remote copies of our clusters: one exchange with every
+        rank that holds a copy of one (24 B per copy each way)."""
+        if not self._copy_peers:
+            return self._copy_buf
+        send = []
+        for rows, buf in self._copy_send:
+            buf[:] = f[rows]
+            send.append(buf)
+        coll.exchange_with(self.comm, self._copy_peers, send, self._copy_recv, TAG_COPIES)
+        return self._copy_buf
 
     # ---- the messages of a step -------------------------------------------------------
     def post_receives(self) -> None:

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..energy import initial_energy
 from ..fragments import fragment_labels
+from ..inertia import serial_clusters
 from ..timestep import inscribed_radii, stable_time_step
 
 # what the summary reports as the time of each phase: the step's fine phases summed
@@ -64,6 +65,7 @@ class SerialDecomposition:
         self._frow: np.ndarray | None = None
         self._no_F = np.zeros((1, 3, 4))
         self._no_direct = np.zeros((1, 6), bool)
+        self._no_remote = np.zeros((0, 3))
 
     # ---- set-up ---------------------------------------------------------------------
     def validate(self, scene) -> None:
@@ -126,6 +128,15 @@ class SerialDecomposition:
 
     def free(self) -> None:
         pass
+
+    # ---- mass-scaled vertex clusters (fdem.inertia) -------------------------------------
+    def clusters(self):
+        """Every scaled cluster, all its copies here."""
+        return serial_clusters(self.state)
+
+    def remote_copy_forces(self, f) -> np.ndarray:
+        """(0, 3): no copy lives elsewhere."""
+        return self._no_remote
 
     # ---- fragments and contact --------------------------------------------------------
     def failed_interfaces(self) -> np.ndarray:
