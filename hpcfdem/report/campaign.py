@@ -1,41 +1,52 @@
-"""``hpcfdem report campaign FILE --out DIR``: the campaign's figures and summary.
+"""``hpcfdem report campaign FILE --out DIR``: the study's figures, results.md, summary.
 
-Figures (PNG, matplotlib Agg), all from the finished rows of one campaign file:
+One command regenerates every figure and the claims table from one campaign file::
 
-* ``curves.png``          load–displacement curves (top platen force on the common
-                          grid) per variant (rows) and level (columns), as the study's
-                          Figs. 6–7; thin lines per grain, the median bold
-* ``weibull_strength.png``  Weibull plot of the crushing strength σ = F_peak/d² per
-                          variant, one series per level with its fitted line and modulus
-                          (McDowell's quartz data: m ≈ 3.3, drawn for comparison)
-* ``weibull_indices.png``  Weibull moduli of the shape indices per variant and level
-                          (the study's Fig. 4 statistics)
-* ``mesh_quality.png``    PDFs of n_A and n_H and the vertex-valence distribution per
-                          variant and level (surface meshes), Fig. 5 style
-* ``error_vs_nmax.png``   rms distance / d_eq of the fits truncated to degree n, per
-                          variant and data set (the SH error against nmax)
-* ``fragments_vs_level.png``, ``peak_force_vs_level.png``   per variant
+    hpcfdem report campaign FILE --out DIR [--results docs/results.md]
+        [--spheres DIR ...] [--fields DIR ...] [--grain NAME]
 
-``summary.md``: tasks done / failed (with the errors), the Weibull table, and **error
-against run time per mesh level**: for each variant and level, the median relative
-error of peak force and of initial stiffness against the finest level of the same grain
-(|x_level − x_finest| / x_finest), beside the median task and crush wall times.
+Figures (small PNGs, matplotlib Agg) in ``DIR``:
+
+* ``fig3_error_vs_nmax.png``  :func:`hpcfdem.report.study.plot_fig3` (or its fallback)
+* ``fig4_weibull_indices.png``  :func:`hpcfdem.report.study.plot_fig4`
+* ``fig5_mesh_quality.png``   :func:`hpcfdem.report.study.plot_fig5`
+* ``fig6_sphere_curves.png``  :func:`hpcfdem.report.study.plot_fig6` (with ``--spheres``:
+  ``hpcfdem crush`` output directories of the 1 mm sphere, one per mesh)
+* ``fig7_grain_curves.png``   :func:`hpcfdem.report.study.plot_fig7` (``--grain`` or the
+  first grain crushed at every level in both variants)
+* ``fig8_fields.png``         :func:`hpcfdem.report.render.plot_fig8` (with ``--fields``:
+  crush output directories of one grain per level, or the directories a campaign file
+  names in ``meta/fields_dir``)
+* ``strength_weibull.png``    :func:`hpcfdem.report.study.plot_strength`
+* ``curves.png``, ``fragments_vs_level.png``, ``peak_force_vs_level.png``: every crushed
+  grain per variant and level
+
+``results.md`` (``--results``, default ``DIR/results.md``): the surfaces counted, the
+claims table of :mod:`hpcfdem.report.claims`, McDowell's reference, the figures and the
+datasets this file lacks (:mod:`hpcfdem.report.results`). ``summary.md``: tasks done /
+failed with the errors, runs, and **error against run time per mesh level** (per variant
+and level, the median relative error of peak force and of initial stiffness against the
+finest level of the same grain, beside the median task and crush wall times).
 
 Public
 ------
-load(path)                        the campaign file as arrays (finished rows flagged)
+load(path)                        the campaign file as arrays (finished / valid rows flagged)
 error_vs_time_table(data)         rows of the error-against-run-time table
-make_report(path, out) -> dict    every figure and summary.md; returns the file list
+make_report(path, out, ...) -> dict   every figure, results.md and summary.md
+regenerate_command(...)           the command line that makes them again
 register(subparsers)              ``hpcfdem report campaign``
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 
-MCDOWELL_MODULUS = 3.3    # Weibull modulus of 1 mm quartz sand crushing strength (McDowell)
+# optional datasets whose attributes name their columns or method (read when present)
+_OPTIONAL_ATTRS = (("shapes/nmax_indices", "columns"), ("grains/indices", "columns"),
+                   ("shapes/nmax_indices", "method"), ("shapes/nmax_rms_dist", "method"))
 
 
 def _plt():
@@ -47,18 +58,48 @@ def _plt():
     return plt
 
 
+def _validity(d: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(known, valid) (T,) bool of the finished tasks' SH surfaces: ``shapes/valid``
+    (1 valid, 0 invalid, −1 not checked) when the file has it, else the ``valid`` field of
+    ``shapes/stats_json``."""
+    done = d["meta/done"] == 1
+    if "shapes/valid" in d:
+        v = np.asarray(d["shapes/valid"])
+        return done & (v >= 0), done & (v == 1)
+    known, valid = np.zeros(done.shape, bool), np.zeros(done.shape, bool)
+    for r, text in enumerate(d["shapes/stats_json"]):
+        try:
+            st = json.loads(text) if text else {}
+        except ValueError:
+            st = {}
+        if "valid" in st:
+            known[r], valid[r] = True, bool(st["valid"])
+    return done & known, done & valid
+
+
 def load(path) -> dict:
     """Read the campaign file (:func:`hpcfdem.campaign.store.read_campaign`) and add
-    ``ok`` (finished without error), ``variants``, ``levels`` and named crush columns."""
+    ``ok`` (finished without error), ``valid_known`` / ``valid`` (the SH surface was
+    checked / passed), ``variants``, ``levels``, named crush columns ``crush:<name>`` and
+    the attributes of optional datasets (``<dataset>@columns``, ``<dataset>@method``)."""
+    import h5py
+
     from ..campaign.store import CRUSH_COLUMNS, read_campaign
 
     d = read_campaign(path)
     d["ok"] = (d["meta/done"] == 1) & (d["meta/status"] == 1)
+    d["valid_known"], d["valid"] = _validity(d)
     cfg = d["attrs"]["config"]
     d["variants"] = tuple(cfg["shape"]["variants"])
     d["levels"] = tuple(cfg["shape"]["levels"])
     for i, c in enumerate(CRUSH_COLUMNS):
         d[f"crush:{c}"] = d["crush/summary"][:, i]
+    with h5py.File(path, "r") as f:
+        for name, attr in _OPTIONAL_ATTRS:
+            if name in f and attr in f[name].attrs:
+                val = f[name].attrs[attr]
+                val = val.decode() if isinstance(val, bytes) else str(val)
+                d[f"{name}@{attr}"] = tuple(json.loads(val)) if attr == "columns" else val
     return d
 
 
@@ -131,131 +172,7 @@ def plot_curves(d: dict, path: Path) -> Path:
             a.set_xlabel("platen displacement [mm]")
             a.set_ylabel("force [N]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
-def plot_weibull_strength(d: dict, path: Path) -> tuple[Path, list[dict]]:
-    """Weibull plot of σ = F_peak/d² per variant, one series per level; returns the fits."""
-    from ..campaign.weibull import weibull_fit, weibull_plot_points
-
-    plt = _plt()
-    fig, ax = _grid_axes(plt, 1, len(d["variants"]), 4.2, 3.4)
-    sigma = d["crush:strength_Pa"] / 1e6
-    fits = []
-    for i, v in enumerate(d["variants"]):
-        a = ax[0, i]
-        for lv in d["levels"]:
-            x = sigma[d["ok"] & (d["meta/variant"] == v) & (d["meta/level"] == lv)]
-            x = x[np.isfinite(x) & (x > 0)]
-            if x.size < 3 or np.ptp(x) == 0:
-                continue
-            w = weibull_fit(x)
-            lx, ly = weibull_plot_points(x)
-            line = a.plot(lx, ly, "o", ms=3, label=f"{lv}: m={w.modulus:.2f}")[0]
-            xx = np.linspace(lx.min(), lx.max(), 20)
-            a.plot(xx, w.modulus * (xx - np.log(w.scale)), color=line.get_color(), lw=1)
-            fits.append({"variant": v, "level": int(lv), "modulus": w.modulus,
-                         "scale_MPa": w.scale, "r2": w.r2, "n": w.n})
-        if fits:
-            x0 = np.median([f["scale_MPa"] for f in fits if f["variant"] == v] or [1.0])
-            xx = np.linspace(np.log(x0) - 0.5, np.log(x0) + 0.3, 10)
-            a.plot(xx, MCDOWELL_MODULUS * (xx - np.log(x0)), "k--", lw=0.8,
-                   label=f"m = {MCDOWELL_MODULUS} (McDowell)")
-        a.set_title(f"crushing strength, {v}", fontsize=9)
-        a.set_xlabel("ln σ [MPa]")
-        a.set_ylabel("ln ln(1/P_s)")
-        a.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path, fits
-
-
-def plot_weibull_indices(d: dict, path: Path) -> Path:
-    """Weibull modulus of each shape index against level, per variant (from /weibull)."""
-    plt = _plt()
-    from ..campaign.store import INDEX_COLUMNS
-
-    keys = ("aspect_ratio", "sphericity", "convexity", "roundness")
-    fig, ax = _grid_axes(plt, 1, len(keys), 3.0, 2.6)
-    mod = d["weibull/index_modulus"]
-    for k, key in enumerate(keys):
-        a = ax[0, k]
-        c = INDEX_COLUMNS.index(key)
-        for i, v in enumerate(d["variants"]):
-            a.plot(d["levels"], mod[i, :, c], "o-", label=v)
-        a.set_xscale("log")
-        a.set_title(key, fontsize=9)
-        a.set_xlabel("triangles")
-        a.set_ylabel("Weibull modulus")
-        a.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
-def plot_quality(d: dict, path: Path) -> Path:
-    """Mean n_A, n_H PDFs and the valence distribution per variant and level."""
-    plt = _plt()
-    bins_a = d.get("meshes/area_pdf@bins")
-    from ..campaign.store import AREA_BINS, HEIGHT_BINS
-
-    bins_a = AREA_BINS if bins_a is None else bins_a
-    ca, ch = 0.5 * (AREA_BINS[1:] + AREA_BINS[:-1]), 0.5 * (HEIGHT_BINS[1:] + HEIGHT_BINS[:-1])
-    fig, ax = _grid_axes(plt, 1, 3, 3.6, 2.8)
-    for v in d["variants"]:
-        for lv in d["levels"]:
-            sel = d["ok"] & (d["meta/variant"] == v) & (d["meta/level"] == lv)
-            if not sel.any():
-                continue
-            lab = f"{v[:3]} {lv}"
-            ax[0, 0].plot(ca, np.nanmean(d["meshes/area_pdf"][sel], 0), label=lab)
-            ax[0, 1].plot(ch, np.nanmean(d["meshes/height_pdf"][sel], 0), label=lab)
-            h = d["meshes/valence_hist"][sel].sum(0).astype(float)
-            ax[0, 2].plot(np.arange(h.size), h / max(h.sum(), 1), "o-", ms=3, label=lab)
-    for a, t in zip(ax[0], ("n_A = A / mean A", "n_H = √3 e_min² / 4A", "vertex valence"),
-                    strict=True):
-        a.set_title(t, fontsize=9)
-        a.set_ylabel("PDF" if "valence" not in t else "fraction")
-        a.legend(fontsize=6)
-    ax[0, 0].set_xlim(0, 3)
-    ax[0, 1].set_xlim(0, 3)
-    ax[0, 2].set_xlim(2, 10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
-def plot_error_vs_nmax(d: dict, path: Path) -> Path:
-    """Median rms distance / d_eq of the truncated fits against degree, per variant/data set."""
-    plt = _plt()
-    e = d["shapes/nmax_rms_dist"]
-    fig, ax = plt.subplots(figsize=(4.6, 3.4))
-    n = np.arange(e.shape[1])
-    for v in d["variants"]:
-        for ds in sorted(set(d["meta/dataset"])):
-            sel = (d["meta/done"] == 1) & (d["meta/variant"] == v) & (d["meta/dataset"] == ds)
-            sel &= np.isfinite(e).any(axis=1)
-            if not sel.any():
-                continue
-            import warnings
-
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                med = np.nanmedian(e[sel], axis=0)
-            ax.semilogy(n[1:], med[1:], "o-", ms=3, label=f"{v}, {ds} ({sel.sum()})")
-    ax.set_xlabel("nmax")
-    ax.set_ylabel("rms distance / d_eq")
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=7)
-    else:
-        ax.text(0.5, 0.5, "no fit errors in this file", ha="center", transform=ax.transAxes)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
 
@@ -283,7 +200,7 @@ def plot_vs_level(d: dict, key: str, ylabel: str, path: Path, logy: bool = False
     ax.set_ylabel(ylabel)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
 
@@ -292,20 +209,73 @@ def _fmt(x, f="{:.3g}"):
     return "n/a" if x is None or (isinstance(x, float) and not np.isfinite(x)) else f.format(x)
 
 
-def make_report(path, out) -> dict:
-    """Write every figure and ``summary.md`` for the campaign file ``path`` into ``out``."""
+def _crush_dirs(paths, fields: bool) -> list:
+    from .crush_dirs import read_crush_dir
+
+    return [read_crush_dir(p, fields=fields) for p in paths]
+
+
+def _campaign_fields_dirs(d: dict, path: Path) -> list[Path]:
+    """Crush directories named by ``meta/fields_dir`` (relative to the file's folder)."""
+    names = d.get("meta/fields_dir")
+    if names is None:
+        return []
+    return [path.parent / n for n in np.asarray(names)[d["ok"]] if n]
+
+
+def regenerate_command(path, out, spheres=(), fields=(), grain=None, results=None) -> str:
+    """The ``hpcfdem report campaign`` command line of these arguments, as given."""
+    parts = [f"hpcfdem report campaign {path}", f"--out {out}"]
+    if results:
+        parts.append(f"--results {results}")
+    if spheres:
+        parts.append("--spheres " + " ".join(map(str, spheres)))
+    if fields:
+        parts.append("--fields " + " ".join(map(str, fields)))
+    if grain:
+        parts.append(f"--grain {grain}")
+    return " \\\n    ".join(parts)
+
+
+def make_report(path, out, spheres=(), fields=(), grain: str | None = None,
+                results=None) -> dict:
+    """Write every figure, ``results.md`` and ``summary.md`` for the campaign file ``path``.
+
+    ``out`` the figure folder; ``spheres`` / ``fields`` crush output directories (Fig. 6 /
+    Fig. 8); ``grain`` the grain of Fig. 7; ``results`` the path of results.md (default
+    ``out/results.md``). Returns the written files and counts.
+    """
+    from . import study
+    from .claims import claims_table, counts_table
+    from .render import plot_fig8
+    from .results import write_results
+
     path, out = Path(path), Path(out)
     out.mkdir(parents=True, exist_ok=True)
     d = load(path)
-    files = [plot_curves(d, out / "curves.png")]
-    p, fits = plot_weibull_strength(d, out / "weibull_strength.png")
-    files.append(p)
-    files.append(plot_weibull_indices(d, out / "weibull_indices.png"))
-    files.append(plot_quality(d, out / "mesh_quality.png"))
-    files.append(plot_error_vs_nmax(d, out / "error_vs_nmax.png"))
-    files.append(plot_vs_level(d, "n_fragments", "fragments", out / "fragments_vs_level.png"))
-    files.append(plot_vs_level(d, "peak_force_N", "peak force [N]",
-                               out / "peak_force_vs_level.png"))
+    sph = _crush_dirs(spheres, fields=True)
+    fld = _crush_dirs(list(fields) or _campaign_fields_dirs(d, path), fields=True)
+    p3, ne = study.plot_fig3(d, out / "fig3_error_vs_nmax.png")
+    p4, _ = study.plot_fig4(d, out / "fig4_weibull_indices.png")
+    p5, _ = study.plot_fig5(d, out / "fig5_mesh_quality.png")
+    figs = {"fig3": p3, "fig4": p4, "fig5": p5}
+    if sph:
+        figs["fig6"] = study.plot_fig6(sph, out / "fig6_sphere_curves.png")
+    figs["fig7"], grain_name = study.plot_fig7(d, out / "fig7_grain_curves.png", grain)
+    if fld:
+        figs["fig8"] = plot_fig8(fld, out / "fig8_fields.png")
+    figs["strength"], fits = study.plot_strength(d, out / "strength_weibull.png")
+    figs["curves"] = plot_curves(d, out / "curves.png")
+    figs["fragments"] = plot_vs_level(d, "n_fragments", "fragments",
+                                      out / "fragments_vs_level.png")
+    figs["peak"] = plot_vs_level(d, "peak_force_N", "peak force [N]",
+                                 out / "peak_force_vs_level.png")
+    files = list(figs.values())
+    claims = claims_table(d, sph, fld)
+    res_path = Path(results) if results else out / "results.md"
+    write_results(res_path, d, path, claims=claims, counts=counts_table(d), figures=figs,
+                  strength_fits=fits, nmax=ne, grain=grain_name, spheres=sph, fields=fld,
+                  command=regenerate_command(path, out, spheres, fields, grain, results))
     table = error_vs_time_table(d)
     a = d["attrs"]
     done, ok = int(d["meta/done"].sum()), int(d["ok"].sum())
@@ -331,15 +301,8 @@ def make_report(path, out) -> dict:
             f"{_fmt(r['peak_error'], '{:.1%}')} | {_fmt(r['stiffness_N_per_m'])} | "
             f"{_fmt(r['stiffness_error'], '{:.1%}')} | {_fmt(r['fragments'])} | "
             f"{_fmt(r['task_wall_s'])} | {_fmt(r['crush_wall_s'])} |")
-    lines += ["", "## Weibull statistics of the crushing strength σ = F_peak/d²", "",
-              f"McDowell's quartz data give a modulus near {MCDOWELL_MODULUS}.", "",
-              "| variant | level | n | modulus m | characteristic σ0 [MPa] | r² |",
-              "|---|---|---|---|---|---|"]
-    for f in fits:
-        lines.append(f"| {f['variant']} | {f['level']} | {f['n']} | {f['modulus']:.2f} | "
-                     f"{f['scale_MPa']:.3g} | {f['r2']:.3f} |")
-    if not fits:
-        lines.append("| – | – | – | fewer than 3 finished grains per cell | – | – |")
+    lines += ["", f"The crushing-strength Weibull fits and the study's claims: "
+              f"`{res_path.name}`."]
     runs = a.get("runs", [])
     if runs:
         lines += ["", "## Runs", "", "| # | ranks | policy | ran | wall [s] | imbalance | "
@@ -356,22 +319,34 @@ def make_report(path, out) -> dict:
     lines += ["", "## Figures", ""] + [f"- `{p.name}`" for p in files]
     md = out / "summary.md"
     md.write_text("\n".join(lines) + "\n")
-    return {"summary": str(md), "figures": [str(p) for p in files], "tasks_ok": ok,
-            "failed": int(failed.size)}
+    return {"summary": str(md), "results": str(res_path),
+            "figures": [str(p) for p in files], "tasks_ok": ok, "failed": int(failed.size),
+            "verdicts": {c["key"]: c["verdict"] for c in claims}}
 
 
 def _run(args) -> int:
-    import json
-
-    print(json.dumps(make_report(args.file, args.out)))
+    print(json.dumps(make_report(args.file, args.out, spheres=args.spheres,
+                                 fields=args.fields, grain=args.grain,
+                                 results=args.results)))
     return 0
 
 
 def register(sub) -> None:
     """Add ``hpcfdem report campaign``."""
-    p = sub.add_parser("campaign", help="figures and summary.md of a campaign file")
+    p = sub.add_parser("campaign", help="the study's figures, results.md and summary.md "
+                                        "of a campaign file")
     p.add_argument("file", help="campaign HDF5 file")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--out", required=True, help="output folder of the figures")
+    p.add_argument("--results", default=None,
+                   help="path of the generated claims document (default OUT/results.md)")
+    p.add_argument("--spheres", nargs="+", default=[], metavar="DIR",
+                   help="`hpcfdem crush --out` directories of the 1 mm sphere, one per mesh "
+                        "size (Fig. 6, and the sphere claims)")
+    p.add_argument("--fields", nargs="+", default=[], metavar="DIR",
+                   help="`hpcfdem crush --out` directories of one grain per level, rendered "
+                        "in Fig. 8 (default: the file's meta/fields_dir, if any)")
+    p.add_argument("--grain", default=None, help="grain of Fig. 7 (default: the first "
+                                                 "grain crushed at every level, both variants)")
     p.set_defaults(func=_run)
 
 

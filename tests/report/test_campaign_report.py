@@ -49,7 +49,8 @@ def test_report_writes_figures_and_summary(campaign_file, tmp_path):
 
     assert main(["report", "campaign", str(campaign_file), "--out", str(tmp_path)]) == 0
     names = {p.name for p in tmp_path.glob("*.png")}
-    assert {"curves.png", "weibull_indices.png", "mesh_quality.png", "error_vs_nmax.png",
+    assert {"curves.png", "fig3_error_vs_nmax.png", "fig4_weibull_indices.png",
+            "fig5_mesh_quality.png", "fig7_grain_curves.png", "strength_weibull.png",
             "fragments_vs_level.png", "peak_force_vs_level.png"} <= names
     for p in tmp_path.glob("*.png"):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 5000
