@@ -109,10 +109,12 @@ def _nmax_rows(d: dict) -> list[dict]:
               ("all15", "all indices < 3 % at nmax = 15", 15, INDEX_KEYS, 0.03))
     out = []
     for key, claim, n, keys, tol in claims:
-        if ne["method"] != "refit":
-            what = ("it holds the rms distance of truncations of the nmax fit, not the "
-                    "indices of a refit at each nmax" if ne["method"] else
-                    "it holds no error against nmax")
+        if ne["method"] != "indices":
+            what = {"rms:truncation": "it holds the rms distance of truncations of the nmax "
+                                  "fit, not the indices of a refit at each nmax",
+                    "rms:refit": "it holds the rms distance of the refits at each nmax, not "
+                             "their indices", None: "it holds no error against nmax"}.get(
+                ne["method"], f"it holds the rms distance ({ne['method']}), not the indices")
             if ne["method"] and n in ne["degrees"]:
                 k = int(np.flatnonzero(ne["degrees"] == n)[0])
                 at = ", ".join(f"{v} {_pct(e['rms_dist'][k])}" for v, e in ne["errors"].items())

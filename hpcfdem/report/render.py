@@ -67,7 +67,7 @@ def plot_fig8(dirs: list, path: Path) -> Path:
         a.add_collection3d(Poly3DCollection(ref, facecolors=rgba, edgecolors="none"))
         _frame(a, ref.reshape(-1, 3))
         s = cd.summary
-        a.set_title(f"{crush_label(cd)}\nvon Mises at the peak "
+        a.set_title(f"{cd.path.name}: {crush_label(cd)}\nvon Mises at the peak "
                     f"({s.get('peak_force_N', float('nan')):.1f} N)", fontsize=7)
         fig.colorbar(cm.ScalarMappable(norm, "viridis"), ax=a, shrink=0.6, pad=0.0,
                      label="σ_vM [MPa]")

@@ -125,7 +125,7 @@ def write_results(path, d: dict, h5path, *, claims, counts, figures: dict, stren
         "fig3": ("Fig. 3, " + (f"{nmax['quantity']}" if nmax["method"] else
                                "no error-vs-nmax data") +
                  (" (FALLBACK: the file has no per-nmax refit indices)"
-                  if nmax["method"] != "refit" else "") +
+                  if nmax["method"] != "indices" else "") +
                  ": shapes/nmax_indices and grains/indices, else shapes/nmax_rms_dist"),
         "fig4": "Fig. 4, Weibull plots of Ar, R, S, CX per level: shapes/indices (valid rows)",
         "fig5": "Fig. 5, PDFs of n_A, n_H and valence: meshes/area_pdf, height_pdf, "

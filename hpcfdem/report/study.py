@@ -89,12 +89,13 @@ def _first_per_grain(d: dict, sel: np.ndarray) -> np.ndarray:
 def nmax_errors(d: dict) -> dict:
     """The numbers of Fig. 3.
 
-    Returns {"method": "refit" | "truncation" | None, "degrees": (N,) int,
+    Returns {"method": "indices" | "rms:refit" | "rms:truncation" | None, "degrees": (N,) int,
     "quantity": what the values are, "errors": {variant: {key: (N,)}} mean over grains,
-    "n": {variant: grains counted}}. ``refit``: mean over valid grains of
+    "n": {variant: grains counted}}. ``indices``: mean over valid grains of
     |x_n − x_orig| / |x_orig| for x in :data:`INDEX_KEYS` (``shapes/nmax_indices`` (T, N+1, K)
-    against ``grains/indices`` (G, K)); ``truncation``: mean rms distance / d_eq of the
-    truncated nmax fit (``shapes/nmax_rms_dist``), under the key ``rms_dist``.
+    against ``grains/indices`` (G, K)); ``rms:<how>``: mean rms distance / d_eq
+    (``shapes/nmax_rms_dist``, its attribute ``method`` saying how the degree-n surface
+    was made, a truncation of the nmax fit when absent), under the key ``rms_dist``.
     """
     out = {"method": None, "degrees": np.zeros(0, int), "errors": {}, "n": {},
            "quantity": ""}
@@ -102,7 +103,7 @@ def nmax_errors(d: dict) -> dict:
         cols = d["shapes/nmax_indices@columns"]
         gcols = d["grains/indices@columns"]
         idx, ref = d["shapes/nmax_indices"], d["grains/indices"]
-        out.update(method="refit", degrees=np.arange(1, idx.shape[1]),
+        out.update(method="indices", degrees=np.arange(1, idx.shape[1]),
                    quantity="mean relative error of the index, refit at each nmax")
         for v in d["variants"]:
             rows = _first_per_grain(d, d["valid"] & (d["meta/variant"] == v))
@@ -119,9 +120,11 @@ def nmax_errors(d: dict) -> dict:
     e = d.get("shapes/nmax_rms_dist")
     if e is None or not np.isfinite(e).any():
         return out
-    out.update(method=d.get("shapes/nmax_rms_dist@method", "truncation"),
-               degrees=np.arange(1, e.shape[1]),
-               quantity="mean rms distance / d_eq of the nmax fit truncated to degree n")
+    method = d.get("shapes/nmax_rms_dist@method", "truncation")
+    out.update(method=f"rms:{method}", degrees=np.arange(1, e.shape[1]),
+               quantity="mean rms distance / d_eq of the " + (
+                   "refit at each nmax" if method == "refit" else
+                   "nmax fit truncated to degree n"))
     for v in d["variants"]:
         rows = _first_per_grain(d, d["valid"] & (d["meta/variant"] == v)
                                 & np.isfinite(e).any(axis=1))
@@ -136,7 +139,7 @@ def plot_fig3(d: dict, path: Path) -> tuple[Path, dict]:
     variants; or the truncation fallback (one panel, title saying so)."""
     plt = _plt()
     ne = nmax_errors(d)
-    if ne["method"] == "refit":
+    if ne["method"] == "indices":
         fig, ax = plt.subplots(1, 4, figsize=(11, 2.8), squeeze=False)
         for j, k in enumerate(INDEX_KEYS):
             a = ax[0, j]
@@ -157,9 +160,10 @@ def plot_fig3(d: dict, path: Path) -> tuple[Path, dict]:
                         label=f"{v} ({ne['n'][v]} grains)")
         ax.set_xlabel("nmax")
         ax.set_ylabel("rms distance / d_eq [%]")
+        what = ("refits at each nmax" if ne["method"] == "rms:refit" else
+                "truncations of the nmax fit")
         ax.set_title("Fig. 3 FALLBACK: no per-nmax refit indices in this file;\n"
-                     "rms distance of truncations of the nmax fit (not Ar, R, S, CX)",
-                     fontsize=8, color="C3")
+                     f"rms distance of {what} (not Ar, R, S, CX)", fontsize=8, color="C3")
         if ne["errors"]:
             ax.legend(fontsize=7)
         else:
@@ -423,7 +427,7 @@ def plot_strength(d: dict, path: Path) -> tuple[Path, list[dict]]:
                 fits.append({"variant": v, "level": int(lv), "modulus": w.modulus,
                              "scale_MPa": w.scale, "r2": w.r2, "n": w.n,
                              "mean_force_N": float(np.nanmean(d["crush:peak_force_N"][sel]))})
-        xx = np.log(s0) + np.linspace(-1.5, 0.7, 10)
+        xx = np.log(s0) + np.linspace(-2.5, 1.5, 10) / MCDOWELL_MODULUS   # ln ln 1/P -2.5..1.5
         a.plot(xx, MCDOWELL_MODULUS * (xx - np.log(s0)), "k--", lw=0.9,
                label=f"McDowell m={MCDOWELL_MODULUS}, {MCDOWELL_MEAN_N:g} N")
         a.set_title(f"crushing strength σ = F/d², {v}", fontsize=9)

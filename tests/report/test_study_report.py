@@ -226,3 +226,23 @@ def test_judge_and_fluctuation():
     assert fluctuation(d, d) == pytest.approx(0.0)
     dip = np.array([0.0, 2.0, 1.0, 3.0, 4.0, 1.0])             # |Δ| up to the peak: 6, rise 4
     assert fluctuation(d[:6], dip) == pytest.approx(0.5)
+
+
+def test_fig3_falls_back_to_the_rms_distance_and_says_how_it_was_made(campaign, tmp_path):
+    import h5py
+
+    from hpcfdem.report.campaign import load
+    from hpcfdem.report.claims import claims_table
+    from hpcfdem.report.study import plot_fig3
+
+    with h5py.File(campaign, "r+") as f:
+        e = f["shapes/nmax_rms_dist"]
+        e[...] = np.broadcast_to(0.1 / (1 + np.arange(e.shape[1])), e.shape)
+        e.attrs["method"] = "refit"
+    d = load(campaign)
+    _, ne = plot_fig3(d, tmp_path / "f3.png")
+    assert ne["method"] == "rms:refit"
+    assert ne["errors"]["spherical"]["rms_dist"][4] == pytest.approx(0.1 / 6)
+    rows = {r["key"]: r for r in claims_table(d)}
+    assert rows["ar5"]["verdict"] == "not measured in this file"
+    assert "refits at each nmax, not their indices" in rows["ar5"]["measured"]
