@@ -44,7 +44,7 @@ def _frame(a, pts: np.ndarray) -> None:
     a.set_ylim(c[1] - r, c[1] + r)
     a.set_zlim(c[2] - r, c[2] + r)
     a.view_init(elev=12, azim=-60)
-    a.set_box_aspect((1, 1, 1))
+    a.set_box_aspect((1, 1, 1), zoom=1.4)
     a.set_axis_off()
 
 
@@ -55,7 +55,7 @@ def plot_fig8(dirs: list, path: Path) -> Path:
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     dirs = sorted(dirs, key=lambda c: c.n_surface_triangles)
-    fig = plt.figure(figsize=(6.4, 3.0 * len(dirs)))
+    fig = plt.figure(figsize=(7.0, 3.2 * len(dirs)))
     for row, cd in enumerate(dirs):
         faces, ftet, _ = cd.faces()
         ref = cd.reference[faces] * 1e3                              # (b, 3, 3) mm
@@ -67,7 +67,7 @@ def plot_fig8(dirs: list, path: Path) -> Path:
         a.add_collection3d(Poly3DCollection(ref, facecolors=rgba, edgecolors="none"))
         _frame(a, ref.reshape(-1, 3))
         s = cd.summary
-        a.set_title(f"{cd.path.name}: {crush_label(cd)}\nvon Mises at the peak "
+        a.set_title(f"{cd.path.name}\n{crush_label(cd)}\nvon Mises at the peak "
                     f"({s.get('peak_force_N', float('nan')):.1f} N)", fontsize=7)
         fig.colorbar(cm.ScalarMappable(norm, "viridis"), ax=a, shrink=0.6, pad=0.0,
                      label="σ_vM [MPa]")
@@ -87,7 +87,8 @@ def plot_fig8(dirs: list, path: Path) -> Path:
                 b.add_collection3d(Poly3DCollection(tri[failed] * 1e3, facecolors="C3",
                                                     edgecolors="none", alpha=0.9))
         _frame(b, cur.reshape(-1, 3))
-        b.set_title(f"fracture at {s.get('final_disp_m', float('nan')) * 1e3:.3f} mm: "
+        end_mm = s.get("final_disp_m", float("nan")) * 1e3
+        b.set_title(f"{cd.path.name}\nfracture at {end_mm:.3f} mm: "
                     f"{n_failed} failed faces,\n{s.get('n_fragments', '?')} fragments"
                     + ("" if got is not None else " (damage rows do not match the mesh)"),
                     fontsize=7)
