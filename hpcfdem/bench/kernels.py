@@ -167,7 +167,8 @@ def run_bench(args) -> int:
         },
         "integrate": {
             "before_rows": rows_leapfrog,
-            "after_split_soa": lambda: leapfrog_split(xs.T, vs.T, fs.T, s.inv_m, dt, 0.0),
+            "after_split_soa": lambda: leapfrog_split(xs.T, vs.T, fs.T, s.inv_m, s.mass, dt,
+                                                     0.0),
         },
         "prefetch_linear": {
             "before_ahead_0": linear(0),

@@ -21,7 +21,8 @@ closed-form (Sherman–Morrison), so the scheme stays explicit: with F = Σ_c f_
 
 i.e. the leapfrog of :mod:`hpcfdem.fdem.kernels_integrate` on the modified force
 f̃_i = (f_i + β_c m_i F / M) / (1 + β_c). Kinetic energy and mass-damping dissipation
-use M_c: ½ vᵀ M_c v = ½ (1 + β_c) Σ m_i v_i² − ½ β_c |P|² / M with P = Σ m_i v_i.
+use M_c: ½ vᵀ M_c v = ½ (1 + β_c) Σ m_i v_i² − ½ β_c |P|² / M with P = Σ m_i v_i (the
+leapfrog weighs each node's term by (1 + β) m, the kernel adds the momentum term).
 
 Stable step. Every interface spring joins two copies of the same vertex, so the
 interface stiffness acts on relative motions only and its Rayleigh quotient against M_c
@@ -53,7 +54,8 @@ pair_mode_scaling(state, material, share) -> dict of the State's scaling arrays 
 scale_pair_modes(state, scene)   sets them from the scene
 Clusters                     the CSR of the scaled clusters one process computes
 serial_clusters(state) -> Clusters   those of a whole grain on one process
-scaled_inertia_forces(...)   f → f̃ in place, and the kinetic and damping corrections
+kinetic_masses(state) -> (n,) (1 + β) m, the leapfrog's kinetic weights (0: kinematic)
+scaled_inertia_forces(...)   f → f̃ in place, and the momentum terms of the energies
 """
 
 from __future__ import annotations
@@ -117,25 +119,36 @@ def scale_pair_modes(state, scene) -> None:
         setattr(state, name, a)
 
 
+def kinetic_masses(state) -> np.ndarray:
+    """(1 + β_i) m_i of every row whose 1/m > 0, 0 on kinematic rows (n,) [kg]: the
+    weights of the leapfrog's kinetic energy and mass damping."""
+    return np.where(state.inv_m > 0.0, (1.0 + state.beta) * state.mass, 0.0)
+
+
 @dataclass
 class Clusters:
-    """The scaled clusters (β > 0) one process computes, as a CSR over their copies in
-    ascending global node id (the summation order on any number of ranks).
+    """The scaled clusters (β > 0) one process computes.
 
-    ptr : (c+1,) int64;  rows : (e,) int64 the copy of each entry: a local row of f if
-    ≥ 0, else entry −1−r of the received buffer of remote copies' forces;
-    beta, mass : (c,) β_c [-] and M [kg];  counted : (c,) bool, this process counts the
-    cluster's momentum term in the energies (exactly one process does);
-    momentum : (c, 3) P = Σ m_i v_i [kg m/s], carried step to step;
+    node_cluster : (r,) int64 the cluster of each row of this process (−1: not scaled;
+    r = the owned rows);  beta, mass : (c,) β_c [-] and M [kg];  counted : (c,) bool,
+    this process counts the cluster's momentum term in the energies (exactly one does);
+    momentum : (c, 3) P = Σ m_i v_i [kg m/s], carried step to step.
+    Clusters with copies on other processes (``split``, (c,) bool) are summed from a
+    CSR over every copy in ascending global node id, the order in which a single
+    process sums them: ``ptr`` (s+1,), ``rows`` (e,) a local row if ≥ 0, else entry
+    −1−r of the received buffer of remote copies' forces, ``split_ids`` (s,) their ids.
     n_scaled_nodes : copies with β > 0 on this process.
     """
 
-    ptr: np.ndarray
-    rows: np.ndarray
+    node_cluster: np.ndarray
     beta: np.ndarray
     mass: np.ndarray
     counted: np.ndarray
     momentum: np.ndarray
+    split: np.ndarray
+    split_ids: np.ndarray
+    ptr: np.ndarray
+    rows: np.ndarray
     n_scaled_nodes: int
 
     @property
@@ -144,90 +157,94 @@ class Clusters:
 
 
 def serial_clusters(state) -> Clusters:
-    """The scaled clusters of a whole grain on one process."""
-    nodes = np.flatnonzero(state.beta > 0.0)
-    order = np.argsort(state.orig[nodes], kind="stable")  # ascending node id within
-    rows = nodes[order]
-    key = state.orig[rows]
-    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]]) if rows.size else np.zeros(0,
-                                                                                       int)
-    ptr = np.r_[starts, rows.size].astype(np.int64)
-    first = rows[starts]
-    return Clusters(ptr, rows.astype(np.int64), state.beta[first].copy(),
-                    state.cmass[first].copy(), np.ones(first.size, bool),
-                    np.zeros((first.size, 3)), int(rows.size))
+    """The scaled clusters of a whole grain on one process (none split)."""
+    scaled = state.beta > 0.0
+    o = state.orig[scaled]
+    ids, first = np.unique(o, return_index=True)
+    node_cluster = np.full(state.n_nodes, -1, np.int64)
+    node_cluster[scaled] = np.searchsorted(ids, o)
+    rows = np.flatnonzero(scaled)[first]
+    c = ids.size
+    return Clusters(node_cluster, state.beta[rows].copy(), state.cmass[rows].copy(),
+                    np.ones(c, bool), np.zeros((c, 3)), np.zeros(c, bool),
+                    np.zeros(0, np.int64), np.zeros(1, np.int64), np.zeros(0, np.int64),
+                    int(scaled.sum()))
 
 
 @njit(cache=True, fastmath=True)
-def scaled_inertia_forces(f, v, mass, fr, ptr, rows, beta, cmass, counted, P, n_owned,
-                          dt, alpha):
-    """Replace the force of every copy of a scaled cluster by f̃ (module docstring) and
-    carry the clusters' momenta over the step; return the corrections of the lumped
-    kinetic energy and mass-damping dissipation that the leapfrog computes.
+def scaled_inertia_forces(f, fr, mass, node_cluster, beta, cmass, counted, P, split,
+                          split_ids, ptr, rows, F, dt, alpha):
+    """Replace the force of every copy of a scaled cluster by f̃ (module docstring),
+    carry the clusters' momenta over the step and return the momentum terms of the
+    kinetic energy and mass damping (the leapfrog counts the (1 + β) m v⁻·v⁺ terms).
+
+    Two streams over the rows in order (the cluster sums F stay in cache: 24 B per
+    cluster): F_c = Σ f_i in ascending row order, then f̃_i. The split clusters are
+    summed from their CSR instead, in global order, with the remote copies.
 
     Parameters
     ----------
-    f, v : (3, n) C-contiguous forces [N] (in place) and velocities v⁻ [m/s]
-    mass : (n,) lumped masses [kg];  fr : (r, 3) forces of remote copies [N]
-    ptr, rows, beta, cmass, counted, P : the :class:`Clusters` arrays (P in place)
-    n_owned : rows below it are this process's copies (the others are not updated)
+    f : (3, r) C-contiguous forces of this process's rows [N] (in place)
+    fr : (q, 3) forces of remote copies [N]
+    mass : (r,) lumped masses [kg]
+    node_cluster, beta, cmass, counted, P, split, split_ids, ptr, rows : the
+        :class:`Clusters` arrays (P in place)
+    F : (c, 3) work array (the cluster forces)
     dt : time step [s];  alpha : mass-proportional damping [1/s]
 
     Returns
     -------
-    (ΔE_kin, ΔD) [J]: ½ vᵀ(M_c − diag m)v at the integer step and the matching damping
-    term α dt v̄ᵀ(M_c − diag m)v̄, over this process's copies (and its counted clusters'
-    momentum terms)
+    (ΔE_kin, ΔD) [J]: −½ β P⁻·P⁺/M and −α dt β |P̄|²/M over the counted clusters
     """
+    n = node_cluster.shape[0]
+    nc = beta.shape[0]
+    for q in range(nc):
+        F[q, 0] = 0.0
+        F[q, 1] = 0.0
+        F[q, 2] = 0.0
+    f0, f1, f2 = f[0], f[1], f[2]
+    for i in range(n):
+        q = node_cluster[i]
+        if q >= 0 and not split[q]:
+            F[q, 0] += f0[i]
+            F[q, 1] += f1[i]
+            F[q, 2] += f2[i]
+    for s in range(split_ids.shape[0]):
+        q = split_ids[s]
+        for e in range(ptr[s], ptr[s + 1]):
+            r = rows[e]
+            if r >= 0:
+                F[q, 0] += f0[r]
+                F[q, 1] += f1[r]
+                F[q, 2] += f2[r]
+            else:
+                F[q, 0] += fr[-1 - r, 0]
+                F[q, 1] += fr[-1 - r, 1]
+                F[q, 2] += fr[-1 - r, 2]
+    for i in range(n):
+        q = node_cluster[i]
+        if q >= 0:
+            b = beta[q]
+            gm = b / cmass[q] * mass[i]
+            sc = 1.0 / (1.0 + b)
+            f0[i] = (f0[i] + gm * F[q, 0]) * sc
+            f1[i] = (f1[i] + gm * F[q, 1]) * sc
+            f2[i] = (f2[i] + gm * F[q, 2]) * sc
+    # the clusters' momenta: Σ m_i a_i = F, so P⁺ = (a P⁻ + dt F) c
     a = 1.0 - 0.5 * alpha * dt
     c = 1.0 / (1.0 + 0.5 * alpha * dt)
     dke = 0.0
     ddd = 0.0
-    for q in range(beta.shape[0]):
-        b = beta[q]
-        Fx = 0.0
-        Fy = 0.0
-        Fz = 0.0
-        for e in range(ptr[q], ptr[q + 1]):
-            r = rows[e]
-            if r >= 0:
-                Fx += f[0, r]
-                Fy += f[1, r]
-                Fz += f[2, r]
-            else:
-                Fx += fr[-1 - r, 0]
-                Fy += fr[-1 - r, 1]
-                Fz += fr[-1 - r, 2]
-        g = b / cmass[q]
-        s = 1.0 / (1.0 + b)
-        for e in range(ptr[q], ptr[q + 1]):
-            r = rows[e]
-            if r < 0 or r >= n_owned:
-                continue
-            m = mass[r]
-            fx = (f[0, r] + g * m * Fx) * s
-            fy = (f[1, r] + g * m * Fy) * s
-            fz = (f[2, r] + g * m * Fz) * s
-            f[0, r] = fx
-            f[1, r] = fy
-            f[2, r] = fz
-            # v⁺ as the leapfrog will compute it: the β m v⁻·v⁺ term of the kinetic energy
-            vx, vy, vz = v[0, r], v[1, r], v[2, r]
-            wx = (a * vx + dt * fx / m) * c
-            wy = (a * vy + dt * fy / m) * c
-            wz = (a * vz + dt * fz / m) * c
-            dke += 0.5 * b * m * (vx * wx + vy * wy + vz * wz)
-            hx, hy, hz = 0.5 * (vx + wx), 0.5 * (vy + wy), 0.5 * (vz + wz)
-            ddd += alpha * b * m * (hx * hx + hy * hy + hz * hz) * dt
-        # the cluster's momentum: Σ m_i a_i = F, so P⁺ = (a P⁻ + dt F) c
+    for q in range(nc):
         px, py, pz = P[q, 0], P[q, 1], P[q, 2]
-        qx = (a * px + dt * Fx) * c
-        qy = (a * py + dt * Fy) * c
-        qz = (a * pz + dt * Fz) * c
+        qx = (a * px + dt * F[q, 0]) * c
+        qy = (a * py + dt * F[q, 1]) * c
+        qz = (a * pz + dt * F[q, 2]) * c
         P[q, 0] = qx
         P[q, 1] = qy
         P[q, 2] = qz
         if counted[q]:
+            g = beta[q] / cmass[q]
             dke -= 0.5 * g * (px * qx + py * qy + pz * qz)
             hx, hy, hz = 0.5 * (px + qx), 0.5 * (py + qy), 0.5 * (pz + qz)
             ddd -= alpha * g * (hx * hx + hy * hy + hz * hz) * dt

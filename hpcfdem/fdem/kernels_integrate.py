@@ -11,7 +11,7 @@ ghost nodes of a decomposed rank) stay put.
 
 Public
 ------
-leapfrog_split(x, v, f, inv_m, dt, alpha) -> (kinetic energy, damping dissipation)
+leapfrog_split(x, v, f, inv_m, kmass, dt, alpha) -> (kinetic energy, damping dissipation)
 leapfrog(x, v, f, inv_m, dt, alpha) -> (kinetic energy, damping dissipation)
 """
 
@@ -25,7 +25,7 @@ _raise_alias_check_budget()  # the split update is compiled under the same LLVM 
 
 
 @njit(cache=True, fastmath=True)
-def leapfrog_split(x, v, f, inv_m, dt, alpha):
+def leapfrog_split(x, v, f, inv_m, kmass, dt, alpha):
     """Central-difference update in place on component-major storage (the equations in
     module docstring: v⁺ = ((1 − α dt/2) v⁻ + dt f/m) / (1 + α dt/2),
     x ← x + dt v⁺).
@@ -36,11 +36,15 @@ def leapfrog_split(x, v, f, inv_m, dt, alpha):
         forces [N] (pass ``state.x.T``)
     inv_m : (n,) inverse lumped masses [1/kg]; 0 marks a kinematic node that keeps its
         prescribed velocity (ghost rows, platen-driven nodes)
+    kmass : (n,) the mass each node's kinetic energy and damping are weighed by [kg]:
+        m, or (1 + β) m on a mass-scaled node (:mod:`hpcfdem.fdem.inertia`); 0 on
+        kinematic nodes
     dt : time step [s];  alpha : mass-proportional damping [1/s]
 
     Returns
     -------
-    (kinetic energy ½ m v⁻·v⁺ [J], damping dissipation of the step α m |v̄|² dt [J])
+    (kinetic energy ½ k v⁻·v⁺ [J], damping dissipation of the step α k |v̄|² dt [J],
+    k = kmass)
     """
     a = 1.0 - 0.5 * alpha * dt
     c = 1.0 / (1.0 + 0.5 * alpha * dt)
@@ -52,7 +56,7 @@ def leapfrog_split(x, v, f, inv_m, dt, alpha):
     for i in range(inv_m.shape[0]):
         im = inv_m[i]
         free = im > 0.0
-        m = 1.0 / im if free else 0.0
+        m = kmass[i]
         ci = c if free else 1.0
         ai = a if free else 1.0
         vo0 = v0[i]

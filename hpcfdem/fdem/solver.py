@@ -59,7 +59,7 @@ from .contact import (
 from .damping import apply_relative_damping
 from .decomposition.serial import SerialDecomposition
 from .energy import EnergyLedger, alarm_floor
-from .inertia import scale_pair_modes, scaled_inertia_forces
+from .inertia import kinetic_masses, scale_pair_modes, scaled_inertia_forces
 from .kernels_integrate import leapfrog_split
 from .kernels_interfaces import (
     interface_forces,
@@ -266,6 +266,8 @@ class Stepper:
         self.aborted_reason = ""  # set by run(): why the alarm stopped the run, if it did
         self.first_failure: dict | None = None  # where the first interfaces failed (_where)
         self._clusters = d.clusters()  # the mass-scaled vertex clusters (fdem.inertia)
+        self._F_cl = np.zeros((self._clusters.n_clusters, 3))
+        self._kmass = kinetic_masses(state)
         self._pairs: PairTable | None = None  # built at the first split interface phase
         self._law: tuple | None = None  # the full law's arguments (_law_args)
         if not state.shared and not np.array_equal(state.tets[:, 1:2] - state.tets[:, :1],
@@ -518,15 +520,15 @@ class Stepper:
 
     def inertia_phase(self) -> tuple[float, float]:
         """f → M_c M⁻¹ f on the mass-scaled vertex clusters (fdem.inertia), with the
-        corrections of the kinetic energy and mass damping (0, 0 without scaling)."""
+        momentum terms of the kinetic energy and mass damping (0, 0 without scaling)."""
         cl = self._clusters
         if cl.n_clusters == 0:
             return 0.0, 0.0
         s = self.state
         fr = self.decomposition.remote_copy_forces(s.f)
-        return scaled_inertia_forces(s.f.T, s.v.T, s.mass, fr, cl.ptr, cl.rows, cl.beta,
-                                     cl.mass, cl.counted, cl.momentum,
-                                     self.decomposition.n_owned_nodes, self.dt, self.alpha)
+        return scaled_inertia_forces(s.f.T, fr, s.mass, cl.node_cluster, cl.beta, cl.mass,
+                                     cl.counted, cl.momentum, cl.split, cl.split_ids,
+                                     cl.ptr, cl.rows, self._F_cl, self.dt, self.alpha)
 
     def integrate(self) -> None:
         """Leapfrog update (of the mass-scaled forces), dissipation and platen work, then
@@ -534,7 +536,8 @@ class Stepper:
         s = self.state
         led = self.ledger
         dke, ddamp = self.inertia_phase()
-        ke, dmass = leapfrog_split(s.x.T, s.v.T, s.f.T, s.inv_m, self.dt, self.alpha)
+        ke, dmass = leapfrog_split(s.x.T, s.v.T, s.f.T, s.inv_m, self._kmass, self.dt,
+                                   self.alpha)
         led.kinetic = ke + dke
         led.damping += dmass + ddamp + self._p_visc * self.dt
         if self.step_index > 0:

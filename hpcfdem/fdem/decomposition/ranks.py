@@ -312,9 +312,12 @@ class RankDecomposition:
 
     # ---- mass-scaled vertex clusters (fdem.inertia) -------------------------------------
     def clusters(self) -> Clusters:
-        """The scaled clusters with a copy on this rank, every copy of each in ascending
-        global id: local rows for the owned ones, entries of the received buffer for the
-        others (from their owners, once per step: :meth:`remote_copy_forces`).
+        """The scaled clusters with a copy on this rank. A cluster whose copies all live
+        here is summed row by row (ascending local = ascending global id); one cut by
+        the partition (*split*) from a CSR over every copy in ascending global id:
+        local rows for ours, entries of the received buffer for the others (from their
+        owners, once per step: :meth:`remote_copy_forces`). Either way each cluster's
+        force is summed in the serial order.
 
         A cluster's momentum term is counted by the owner of its lowest copy. The send
         list to rank q is our copies of the clusters that q also holds, ascending global
@@ -324,46 +327,49 @@ class RankDecomposition:
         nt = dom.n_tets
         n_own = dom.n_owned
         mine = np.flatnonzero(s.beta[:n_own] > 0.0)
-        o = np.unique(s.orig[mine])
-        g = np.flatnonzero(np.isin(dom.orig_global, o))  # every copy, ascending id
-        g = g[np.argsort(dom.orig_global[g], kind="stable")]
+        ids = np.unique(s.orig[mine])  # our clusters, by vertex id
+        node_cluster = np.full(s.n_nodes, -1, np.int64)
+        node_cluster[mine] = np.searchsorted(ids, s.orig[mine])
+        g = np.flatnonzero(np.isin(dom.orig_global, ids))  # every copy, ascending id
+        g = g[np.argsort(dom.orig_global[g], kind="stable")]  # grouped by cluster
         owner = dom.part[g % nt]
-        key = dom.orig_global[g]
-        starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]]) if g.size else np.zeros(
-            0, np.int64)
-        ptr = np.r_[starts, g.size].astype(np.int64)
-        peers = sorted(set(owner.tolist()) - {self.rank})
+        cl_of = np.searchsorted(ids, dom.orig_global[g])
+        split = np.zeros(ids.size, bool)
+        split[cl_of[owner != self.rank]] = True
+        first = np.zeros(ids.size, np.int64)
+        first[cl_of[::-1]] = g[::-1]  # the lowest copy of each cluster
+        counted = dom.part[first % nt] == self.rank
+        # the CSR of the split clusters
+        keep = split[cl_of]
+        g, owner, cl_of = g[keep], owner[keep], cl_of[keep]
+        split_ids = np.flatnonzero(split)
+        ptr = np.r_[0, np.cumsum(np.bincount(np.searchsorted(split_ids, cl_of),
+                                             minlength=split_ids.size))].astype(np.int64)
         rows = np.empty(g.size, np.int64)
         here = owner == self.rank
         rows[here] = dom.local_of(g[here])
-        self._copy_peers, self._copy_send, self._copy_recv = [], [], []
+        self._copy_peers, self._copy_send = [], []
+        sizes = []
         off = 0
-        recv_parts = []
-        cl_of = np.repeat(np.arange(starts.size), np.diff(ptr))
-        for q in peers:
-            on_q = np.zeros(starts.size, bool)
-            on_q[cl_of[owner == q]] = True
-            theirs = np.flatnonzero(owner == q)  # their copies, received (ascending id)
-            theirs = theirs[np.argsort(g[theirs], kind="stable")]
+        for q in sorted(set(owner.tolist()) - {self.rank}):
+            theirs = np.flatnonzero(owner == q)  # ascending global id within each cluster
+            theirs = theirs[np.argsort(g[theirs], kind="stable")]  # ... and overall
             rows[theirs] = -1 - (off + np.arange(theirs.size))
             off += theirs.size
-            ours = np.flatnonzero(here & on_q[cl_of])
-            ours = np.sort(g[ours])
+            on_q = np.zeros(ids.size, bool)
+            on_q[cl_of[owner == q]] = True
+            ours = np.sort(g[here & on_q[cl_of]])
             self._copy_peers.append(q)
             self._copy_send.append((dom.local_of(ours), np.zeros((ours.size, 3))))
-            recv_parts.append(theirs.size)
+            sizes.append(theirs.size)
         self._copy_buf = np.zeros((off, 3))
-        bounds = np.r_[0, np.cumsum(recv_parts)].astype(np.int64)
+        bounds = np.r_[0, np.cumsum(sizes)].astype(np.int64)
         self._copy_recv = [self._copy_buf[bounds[k]:bounds[k + 1]]
-                           for k in range(len(peers))]
-        first = g[starts]
-        # β and M are per cluster: read them at its first copy held here (one always is)
-        held = np.flatnonzero(rows >= 0)
-        _, at = np.unique(cl_of[held], return_index=True)
-        local_row = rows[held[at]]
-        counted = dom.part[first % nt] == self.rank
-        return Clusters(ptr, rows, s.beta[local_row].copy(), s.cmass[local_row].copy(),
-                        counted, np.zeros((starts.size, 3)), int(mine.size))
+                           for k in range(len(sizes))]
+        at = mine[np.unique(node_cluster[mine], return_index=True)[1]]
+        return Clusters(node_cluster, s.beta[at].copy(), s.cmass[at].copy(), counted,
+                        np.zeros((ids.size, 3)), split, split_ids, ptr, rows,
+                        int(mine.size))
 
     def remote_copy_forces(self, f: np.ndarray) -> np.ndarray:
         """(r, 3) forces of the remote copies of our clusters: one exchange with every
