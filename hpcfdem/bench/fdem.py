@@ -9,6 +9,13 @@ same run) the step achieves (:mod:`hpcfdem.bench.traffic`). On a shared
 machine ``cpu_s_per_step`` (process CPU time) and ``load_average_1min`` say how much of
 ``s_per_step`` (wall time, the figure) other jobs took.
 
+The step is then set against Akantu's on the same mesh, in the same run
+(:mod:`hpcfdem.bench.akantu_ref`): intrinsic and extrinsic cohesive elements, the blocks
+alternated with hpcfdem's, as ``speedup_vs_akantu_intrinsic`` / ``_extrinsic`` (Akantu's
+s/step over hpcfdem's). On by default when akantu imports, since issue 24 asks every
+``bench fdem`` for the ratio; ``--no-akantu`` skips it (it adds Akantu's set-up time and
+its models' memory, the latter after hpcfdem's memory figures are taken).
+
 Three probes say how fast this machine was in the same minute (:mod:`.traffic`): the
 triad (memory), ``core_latency_ns`` (clock), and the core's throughput: ``core_fma_gflops``
 and ``tet_kernel_l2_ns_per_tet``, the step's tet kernel on an L2-resident slice of the
@@ -38,6 +45,11 @@ def register(sub) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="scene override (repeatable)")
     p.add_argument("--json", action="store_true", help="JSON output (the default)")
+    p.add_argument("--no-akantu", dest="akantu", action="store_false",
+                   help="skip the Akantu 5.0.7 reference (on by default when akantu imports)")
+    p.add_argument("--akantu-steps", type=int, default=10,
+                   help="steps per Akantu block (each mode, --repeats blocks, alternated "
+                        "with --steps hpcfdem steps)")
     from .fdem_parallel import add_ranks_argument
 
     add_ranks_argument(p)
@@ -161,7 +173,6 @@ def run_bench(args) -> int:
         "cpu_s_per_step": cpu / n,
         "load_average_1min": os.getloadavg()[0],
         "element_steps_per_s": (s.n_tets + s.n_interfaces) / s_per_step,
-        "speedup_vs_akantu_0.10s": 0.10 / s_per_step,
         "phase_cpu_s_per_step": phases,
         "phase_fraction": {k: v / sum(phases.values()) for k, v in phases.items()},
         "interface_fast_path_share": fast,
@@ -190,5 +201,44 @@ def run_bench(args) -> int:
         "finite": bool(np.isfinite(s.x).all()),
         "machine": machine_info(),
     }
+    st.timing = False
+    out.update(_akantu_reference(args, st, scene, n))
     print(json.dumps(out, indent=1))
     return 0
+
+
+def _akantu_reference(args, st, scene, n: int) -> dict:
+    """The Akantu keys of the JSON (:func:`hpcfdem.bench.akantu_ref.compare`), with ``st``'s
+    blocks of ``n`` steps alternated with Akantu's; {"akantu": why not} when skipped, not
+    installed or failed (the hpcfdem figures are kept in every case)."""
+    if not getattr(args, "akantu", True):
+        return {"akantu": "skipped (--no-akantu)"}
+    import numpy as np
+
+    from .akantu_ref import compare
+
+    def block(k):
+        t0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(k):
+            st.step()
+        return (time.perf_counter() - t0) / k, (time.process_time() - c0) / k
+
+    s = st.state
+    if s.n_interfaces == 0:
+        return {"akantu": "skipped: the scene has no cohesive interfaces"}
+    sizes = {"tets": s.n_tets, "interfaces": s.n_interfaces, "nodes": s.n_nodes,
+             "mesh_nodes": int(st.mesh.points.shape[0]),
+             "dt_tets_s": st.dt_info.components.get("dt_tets_s")}
+    try:
+        out = compare(st.mesh, scene.material, scene.cohesive, block, sizes,
+                      penalty=float(np.median(s.stiff)), dt=st.dt,
+                      rounds=max(int(getattr(args, "repeats", 1)), 1),
+                      steps=int(getattr(args, "akantu_steps", 10)), hpcfdem_steps=n)
+    except Exception as exc:  # noqa: BLE001 - the reference must not cost the hpcfdem figures
+        return {"akantu": f"failed: {type(exc).__name__}: {exc}"}
+    if isinstance(out.get("akantu"), dict):  # hpcfdem kept crushing in its blocks
+        pairs = getattr(st, "_pairs", None)
+        out["akantu"]["hpcfdem_disp_after_m"] = st.disp
+        out["akantu"]["hpcfdem_interfaces_active_after"] = (
+            0 if pairs is None else int(pairs.active.size))
+    return out
