@@ -2,7 +2,9 @@
 # Install everything hpcfdem needs on a Debian 12 machine, as root. Idempotent: a second
 # run checks, finds nothing missing and prints one line.
 #   - Debian packages: Open MPI, parallel HDF5, the libraries the gmsh wheel loads, SLURM+munge
-#   - a venv at .venv with the pinned stack (constraints.txt)
+#   - a venv at .venv with the pinned stack (constraints.txt), akantu included: the
+#     reference step of `hpcfdem bench fdem`, a manylinux wheel that needs only numpy and
+#     scipy (already in the stack) and glibc/libstdc++
 #   - mpi4py from its PyPI wheel (loads Debian's Open MPI at run time)
 #   - h5py built from source against Debian's parallel HDF5, without build isolation
 #     (the isolated build compiles mpi4py 4.0.0 from source: >20 GB, 30 min, then fails here)
