@@ -46,9 +46,10 @@ def test_reset_peak_rss_forgets_a_freed_transient():
 
 def test_bench_fdem_json_on_the_320_sphere(repo_root, capsys):
     args = SimpleNamespace(ranks=None, set=[], mesh=str(repo_root / "data/bench/sphere_320.msh"),
-                           steps=5, warmup=2, advance=0, repeats=2)
+                           steps=5, warmup=2, advance=0, repeats=2, akantu=False)
     assert run_bench(args) == 0
     out = json.loads(capsys.readouterr().out)
+    assert out["akantu"] == "skipped (--no-akantu)"  # tests/bench/test_akantu_ref.py runs it
     assert out["tets"] > 0 and out["interfaces"] > 0 and out["steps"] == 5
     assert len(out["s_per_step_repeats"]) == 2
     assert out["s_per_step"] > 0 and out["finite"]
