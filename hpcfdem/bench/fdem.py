@@ -49,7 +49,7 @@ def register(sub) -> None:
                    help="skip the Akantu 5.0.7 reference (on by default when akantu imports)")
     p.add_argument("--akantu-steps", type=int, default=10,
                    help="steps per Akantu block (each mode, --repeats blocks, alternated "
-                        "with --steps hpcfdem steps)")
+                        "with hpcfdem blocks of a quarter of --steps)")
     from .fdem_parallel import add_ranks_argument
 
     add_ranks_argument(p)
@@ -209,8 +209,12 @@ def run_bench(args) -> int:
 
 def _akantu_reference(args, st, scene, n: int) -> dict:
     """The Akantu keys of the JSON (:func:`hpcfdem.bench.akantu_ref.compare`), with ``st``'s
-    blocks of ``n`` steps alternated with Akantu's; {"akantu": why not} when skipped, not
-    installed or failed (the hpcfdem figures are kept in every case)."""
+    blocks of n/4 steps alternated with Akantu's; {"akantu": why not} when skipped, not
+    installed or failed (the hpcfdem figures are kept in every case).
+
+    A quarter of the timed block: the platen keeps moving in these blocks, and at full
+    length they would carry the grain from the regime ``s_per_step`` measured into the
+    loaded one, while Akantu's models stay intact."""
     if not getattr(args, "akantu", True):
         return {"akantu": "skipped (--no-akantu)"}
     import numpy as np
@@ -233,7 +237,8 @@ def _akantu_reference(args, st, scene, n: int) -> dict:
         out = compare(st.mesh, scene.material, scene.cohesive, block, sizes,
                       penalty=float(np.median(s.stiff)), dt=st.dt,
                       rounds=max(int(getattr(args, "repeats", 1)), 1),
-                      steps=int(getattr(args, "akantu_steps", 10)), hpcfdem_steps=n)
+                      steps=int(getattr(args, "akantu_steps", 10)),
+                      hpcfdem_steps=max(n // 4, 1))
     except Exception as exc:  # noqa: BLE001 - the reference must not cost the hpcfdem figures
         return {"akantu": f"failed: {type(exc).__name__}: {exc}"}
     if isinstance(out.get("akantu"), dict):  # hpcfdem kept crushing in its blocks
