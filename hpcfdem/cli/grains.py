@@ -23,7 +23,11 @@ def register(sub, help_: str) -> None:
     p = sub.add_parser("grains", help=help_)
     inner = p.add_subparsers(dest="grains_command", metavar="SUBCOMMAND")
 
-    pl = inner.add_parser("list", help="data sets, counts, star-shapedness (builds if needed)")
+    pl = inner.add_parser("list", help="data sets, counts, star-shapedness (builds if needed)",
+                          description="Counts, aspect ratios, build time and two star tests "
+                          "per data set: non_star_fraction (rays from the centroid, folds "
+                          "under 2 %% of the radius ignored) and strict (20000 rays, every "
+                          "fold counts: hpcfdem.shapes.nonstar).")  # fmt: skip
     pl.add_argument("--json", action="store_true", help="one JSON object")
     pl.add_argument("--rebuild", action="store_true", help="ignore the cache")
     pl.set_defaults(func=_run_list)
@@ -108,8 +112,11 @@ def _run_list(args) -> int:
     else:
         for r in rows:
             a = r["aspect_ratio_L_over_S"]
-            print(f"{r['name']:8s} {r['count']:4d} grains  non-star {r['non_star_fraction']:.2f}  "
-                  f"L/S {a['min']:.2f}-{a['max']:.2f} (median {a['median']:.2f})  "
+            st = r.get("strict", {})
+            strict = (f"  strict: >= 1 % multi-hit {st['at_least_1pc']:.2f}, median "
+                      f"{100 * st['multi_hit_fraction_median']:.2f} %" if st else "")
+            print(f"{r['name']:8s} {r['count']:4d} grains  non-star {r['non_star_fraction']:.2f}"
+                  f"{strict}  L/S {a['min']:.2f}-{a['max']:.2f} (median {a['median']:.2f})  "
                   f"built in {r['build_seconds']:.0f} s")  # fmt: skip
     return 0
 

@@ -7,10 +7,11 @@ Sources and validation
   validate    validate_surface: open/non-manifold/orientation/shells/genus/intersections/size;
               surface_defects: valid / defects of an output surface as it is (no repair)
   star        is_star_shaped: ray test about the centroid, multi-hit fraction
+  nonstar     strict census (every fold counts, trimesh ray-triangle test) of a data set
   ct          voxel stacks (npy, TIFF, slices, HDF5) → median, Otsu, labels, marching cubes,
               decimation to ~1500 triangles (fast-simplification), validated
   voxelise    virtual CT of an anm grain (render, blur, noise)
-  fragments   the seeded frag46 procedure (cut, chip, voxelise, CT pipeline)
+  fragments   the seeded frag46 procedure (rough cuts, conchoidal scar, chips, virtual CT)
   synthetic   random SH grains with a fractal degree spectrum (Wei et al. 2018)
   datasets    lbs82, frag46 by name, built once and cached
 Spherical harmonics

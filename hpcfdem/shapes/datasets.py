@@ -9,7 +9,11 @@
            marching-cubes "original" that later stages reconstruct. The surface stays in
            the SH frame (origin = the anm expansion centre), so ``lbs82_coefficients()``
            scaled by ``meta["anm_scale_m_per_unit"]`` describes the same grain.
-``frag46`` 46 fragments of the remaining 18 grains (:mod:`hpcfdem.shapes.fragments`).
+``frag46`` 46 angular fragments of the remaining 18 grains, cut by seeded fracture faces
+           with a concave conchoidal scar, rib marks and self-affine roughness, rendered
+           by the same virtual CT to ~1500 triangles (:mod:`hpcfdem.shapes.fragments`);
+           every member is a valid genus-0 surface with a bijective sphere map, and most
+           are clearly non-star (strict census: :mod:`hpcfdem.shapes.nonstar`).
 
 Cache: ``data/cache/grains/<name>-<hash>.npz`` (git-ignored; ``HPCFDEM_CACHE`` overrides
 the folder), the hash covering the procedure parameters, the code version of the
@@ -21,7 +25,8 @@ Public
 dataset_names() -> list[str]
 dataset_params(name) -> dict
 load_dataset(name, rebuild=False, processes=None) -> list[Surface]
-dataset_summary(name) -> dict        counts, star fraction, aspect ratios, build time
+dataset_summary(name) -> dict        counts, star fractions (depth-floored and strict),
+                                     aspect ratios, build time
 lbs82_files(), frag46_parent_files()  the input anm files
 lbs82_coefficients() -> list[(name, coeffs)]   complex (nmax+1)² arrays, file units
 export_dataset(name, out_dir, fmt="stl") -> list[Path]
@@ -42,7 +47,7 @@ from .surface import Surface
 
 ROOT = Path(__file__).resolve().parents[2]
 CODE_VERSION = "grains-1"
-SUMMARY_VERSION = 1
+SUMMARY_VERSION = 2  # 2: the strict (every fold) census of hpcfdem.shapes.nonstar
 
 LBS82_PARAMS = {
     "procedure": "lbs82-v1",
@@ -264,6 +269,7 @@ def _load(path: Path) -> tuple[list[Surface], dict]:
 
 def _summary_of(name: str, surfaces: list[Surface], seconds: float) -> dict:
     from .fragments import principal_extents
+    from .nonstar import census
     from .star import is_star_shaped
 
     stars, fracs, aspect = [], [], []
@@ -274,6 +280,7 @@ def _summary_of(name: str, surfaces: list[Surface], seconds: float) -> dict:
         L, _, S = principal_extents(s)
         aspect.append(L / S)
     a = np.array(aspect)
+    strict = census(surfaces)
     return {
         "name": name,
         "count": len(surfaces),
@@ -281,6 +288,7 @@ def _summary_of(name: str, surfaces: list[Surface], seconds: float) -> dict:
         "non_star_fraction": float(1.0 - np.mean(stars)),
         "multi_hit_fraction_median": float(np.median(fracs)),
         "multi_hit_fraction_max": float(np.max(fracs)),
+        "strict": {k: v for k, v in strict.items() if k != "multi_hit_fraction"},
         "aspect_ratio_L_over_S": {"min": float(a.min()), "median": float(np.median(a)),
                                   "max": float(a.max())},  # fmt: skip
         "faces_median": int(np.median([s.n_faces for s in surfaces])),
@@ -342,7 +350,11 @@ def load_dataset(name: str, *, rebuild: bool = False, processes: int | None = No
 def dataset_summary(name: str) -> dict:
     """Counts, build time, non-star fraction and aspect-ratio spread (builds if needed).
 
-    The star test and extents are computed from the cached surfaces and kept in a side
+    ``non_star_fraction`` and ``multi_hit_fraction_*`` are the depth-floored test of
+    :func:`hpcfdem.shapes.star.is_star_shaped` (4000 rays, folds under 2 % of the radius
+    ignored); ``strict`` is the census of :func:`hpcfdem.shapes.nonstar.census` (20000
+    rays, every fold counts; ``at_least_1pc`` the members with ≥ 1 % multi-hit rays).
+    The star tests and extents are computed from the cached surfaces and kept in a side
     file keyed by the star criterion and the build, so a changed criterion recomputes.
     """
     from .star import MIN_DEPTH
