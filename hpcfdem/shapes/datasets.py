@@ -25,6 +25,7 @@ Public
 dataset_names() -> list[str]
 dataset_params(name) -> dict
 load_dataset(name, rebuild=False, processes=None) -> list[Surface]
+load_cache_file(path) -> (list[Surface], info)   a cache file of any build
 dataset_summary(name) -> dict        counts, star fractions (depth-floored and strict),
                                      aspect ratios, build time
 lbs82_files(), frag46_parent_files()  the input anm files
@@ -267,6 +268,14 @@ def _load(path: Path) -> tuple[list[Surface], dict]:
     return out, meta["info"]
 
 
+def load_cache_file(path: str | Path) -> tuple[list[Surface], dict]:
+    """The surfaces and build record of a data-set cache file (any build, any version)."""
+    path = Path(path)
+    if not path.is_file():
+        raise GrainFileError(f"{path}: no such data-set cache file")
+    return _load(path)
+
+
 def _summary_of(name: str, surfaces: list[Surface], seconds: float) -> dict:
     from .fragments import principal_extents
     from .nonstar import census
@@ -302,8 +311,9 @@ def load_dataset(name: str, *, rebuild: bool = False, processes: int | None = No
     """The surfaces of data set ``name`` (see :func:`dataset_names`), built once and cached.
 
     Returns ``list[Surface]`` (metres, outward, ~1500 triangles, ``meta`` with provenance);
-    with ``with_info`` also the build record (count, build seconds, processes, date; see
-    :func:`dataset_summary` for star fractions and aspect ratios). The first call builds
+    with ``with_info`` also the build record (count, build wall and CPU seconds,
+    processes, date; see :func:`dataset_summary` for star fractions and aspect ratios).
+    The first call builds
     (about 4 CPU-minutes for lbs82), later calls read the cache.
 
     ``first=k`` asks for the first k members only: they are sliced from the full cache when
@@ -339,8 +349,14 @@ def load_dataset(name: str, *, rebuild: bool = False, processes: int | None = No
         if path.exists() and not rebuild:
             surfaces, info = _load(path)
             return (surfaces, info) if with_info else surfaces
+        c0 = os.times()
         surfaces, seconds = build_dataset(name, processes, first)
+        c1 = os.times()
+        # CPU of this process and of its reaped workers: the cost on a shared machine
+        cpu = sum(getattr(c1, k) - getattr(c0, k)
+                  for k in ("user", "system", "children_user", "children_system"))  # fmt: skip
         info = {"name": name, "count": len(surfaces), "build_seconds": round(seconds, 2),
+                "build_cpu_seconds": round(cpu, 1),
                 "processes": _default_processes() if processes is None else processes,
                 "built": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}  # fmt: skip
         _save(path, surfaces, info)
@@ -371,6 +387,7 @@ def dataset_summary(name: str) -> dict:
         except (OSError, ValueError):
             pass
     out = _summary_of(name, surfaces, info["build_seconds"])
+    out["build_cpu_seconds"] = info.get("build_cpu_seconds")
     out["processes"] = info.get("processes")
     out["built"] = info.get("built")
     try:

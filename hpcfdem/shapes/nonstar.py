@@ -27,7 +27,8 @@ Public
 multi_hit_fraction(surface, n_rays=20000, center=None) -> float
 ray_crossings(surface, center, directions) -> (n,) distinct crossings per ray
 census(surfaces, n_rays=20000) -> dict      non-star fraction, median multi-hit fraction
-main(argv)   ``python -m hpcfdem.shapes.nonstar [--dataset frag46] [--rays N] [--json]``
+main(argv)   ``python -m hpcfdem.shapes.nonstar [--dataset frag46 | --file NPZ] [--rays N]
+             [--json]``
 """
 
 from __future__ import annotations
@@ -156,25 +157,33 @@ def census(surfaces: list[Surface], n_rays: int = N_RAYS, star_tol: float | None
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Print the strict census of a bundled data set (built and cached if needed)."""
+    """Print the strict census of a bundled data set (built and cached if needed), or of
+    a data-set cache file (``--file``, e.g. an earlier build)."""
     import argparse
     import json
 
-    from .datasets import cache_path, load_dataset
+    from .datasets import cache_path, load_cache_file, load_dataset
 
     ap = argparse.ArgumentParser(prog="python -m hpcfdem.shapes.nonstar",
                                  description=__doc__.split("\n\n")[0])  # fmt: skip
     ap.add_argument("--dataset", default="frag46", help="bundled data set (default frag46)")
     ap.add_argument("--rays", type=int, default=N_RAYS, help="rays per surface")
+    ap.add_argument("--file", default=None, metavar="NPZ",
+                    help="a data-set cache file (data/cache/grains/NAME-HASH.npz) instead")
     ap.add_argument("--json", action="store_true", help="one JSON object, per-member list")
     args = ap.parse_args(argv)
-    surfaces, info = load_dataset(args.dataset, with_info=True)
-    out = {"dataset": args.dataset, "cache_file": str(cache_path(args.dataset)),
-           "build_seconds": info.get("build_seconds"), **census(surfaces, args.rays)}  # fmt: skip
+    if args.file:
+        surfaces, info = load_cache_file(args.file)
+        name, where = info.get("name", args.dataset), args.file
+    else:
+        surfaces, info = load_dataset(args.dataset, with_info=True)
+        name, where = args.dataset, str(cache_path(args.dataset))
+    out = {"dataset": name, "cache_file": where, "build_seconds": info.get("build_seconds"),
+           **census(surfaces, args.rays)}  # fmt: skip
     if args.json:
         print(json.dumps(out, indent=1))
     else:
-        print(f"{args.dataset}: {out['count']} surfaces, {args.rays} rays from the centroid; "
+        print(f"{name}: {out['count']} surfaces, {args.rays} rays from the centroid; "
               f"non-star {out['non_star_fraction']:.2f}, >= 1 % multi-hit "
               f"{out['at_least_1pc']:.2f}, centroid outside {out['centroid_outside']:.2f}, "
               f"multi-hit fraction median "
