@@ -2,6 +2,7 @@
 
     python -m hpcfdem.bench.census [--datasets lbs82,frag46] [--variants spherical,cartesian]
                                    [--nmax 15] [--level 4] [--limit N] [--records FILE]
+                                   [--indices]
 
 Each surface is reconstructed by :func:`hpcfdem.shapes.reconstruct.reconstruct` (with
 the two-sided errors) and its output judged by
@@ -9,11 +10,15 @@ the two-sided errors) and its output judged by
 variant the number of surfaces, of invalid outputs, of invalid outputs that the old
 extent/volume check calls ``sane``, the count per defect name, the median and maximum of
 the one-sided max distance and of the Hausdorff distance (/ d_eq), and the grain of the
-largest number of crossing pairs. ``--records`` also writes every surface's record.
+largest number of crossing pairs. ``--indices`` adds the relative errors
+|x_SH − x_orig| / x_orig of :data:`INDEX_ERROR_KEYS` (the report's
+:func:`hpcfdem.report.shapes.original_indices` and ``reconstruction_indices``, so the
+figures are those of Fig. 3) and their median and mean over the valid outputs.
+``--records`` also writes every surface's record.
 
 Public
 ------
-census_record(surface, group, variant, nmax, level)   one surface's verdict and errors
+census_record(surface, group, variant, nmax, level, indices)   one surface's verdict, errors
 summarise(records)                                     the per data set × variant table
 """
 
@@ -22,27 +27,51 @@ from __future__ import annotations
 import argparse
 import json
 import time
+import math
 import warnings
 
+INDEX_ERROR_KEYS = ("aspect_ratio", "roundness", "sphericity", "convexity")
 
-def census_record(surface, group: str, variant: str, nmax: int, level: int) -> dict:
-    """Verdict and errors of one reconstruction (a dict of plain values)."""
+
+def _index_errors(surface, model, out) -> dict:
+    """err_<key> of :data:`INDEX_ERROR_KEYS` (NaN where the indices cannot be computed)."""
+    from ..errors import HpcfdemError
+    from ..report.shapes import original_indices, reconstruction_indices, relative_errors
+
+    try:
+        e = relative_errors(original_indices(surface), reconstruction_indices(model, out),
+                            INDEX_ERROR_KEYS)  # fmt: skip
+    except HpcfdemError:  # an inverted output has no indices
+        e = {k: math.nan for k in INDEX_ERROR_KEYS}
+    return {f"err_{k}": v for k, v in e.items()}
+
+
+def census_record(surface, group: str, variant: str, nmax: int, level: int,
+                  indices: bool = False) -> dict:  # fmt: skip
+    """Verdict and errors of one reconstruction (a dict of plain values); ``indices`` adds
+    the relative index errors err_<key> of :data:`INDEX_ERROR_KEYS`."""
     from ..shapes.reconstruct import reconstruct
 
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        _, _, st = reconstruct(surface, variant, nmax, level, errors=True, warn=False)
-    return {"group": group, "grain": surface.name, "variant": variant, "nmax": nmax,
-            "level": level, "valid": st["valid"], "defects": st["defects"],
-            "self_intersecting_pairs": st["self_intersecting_pairs"], "sane": st["sane"],
-            "rms_dist": st["rms_dist"], "max_dist": st["max_dist"],
-            "mean_dist_sym": st["mean_dist_sym"], "hausdorff_dist": st["hausdorff_dist"],
-            "wall_s": time.perf_counter() - t0}
+        model, out, st = reconstruct(surface, variant, nmax, level, errors=True, warn=False)
+        rec = {"group": group, "grain": surface.name, "variant": variant, "nmax": nmax,
+               "level": level, "valid": st["valid"], "defects": st["defects"],
+               "self_intersecting_pairs": st["self_intersecting_pairs"], "sane": st["sane"],
+               "rms_dist": st["rms_dist"], "max_dist": st["max_dist"],
+               "mean_dist_sym": st["mean_dist_sym"], "hausdorff_dist": st["hausdorff_dist"],
+               "condition_number": st["condition_number"]}
+        if indices:
+            rec.update(_index_errors(surface, model, out))
+    rec["wall_s"] = time.perf_counter() - t0
+    return rec
 
 
 def summarise(records: list[dict]) -> list[dict]:
-    """Rows per (group, variant): counts of invalid outputs and of each defect name."""
+    """Rows per (group, variant): counts of invalid outputs and of each defect name, the
+    median condition number and, for records with index errors, their median and mean
+    over the valid outputs (err_<key>_median, err_<key>_mean)."""
     import numpy as np
 
     rows = []
@@ -54,7 +83,7 @@ def summarise(records: list[dict]) -> list[dict]:
             for n in sorted({d.split(":")[0] for d in r["defects"]}):
                 names[n] = names.get(n, 0) + 1
         worst = max(sel, key=lambda r: r["self_intersecting_pairs"] or 0)
-        rows.append({
+        row = {
             "group": g, "variant": v, "surfaces": len(sel), "invalid": len(bad),
             "invalid_but_sane": sum(r["sane"] for r in bad), "defects": names,
             "max_dist_median": float(np.median([r["max_dist"] for r in sel])),
@@ -65,7 +94,17 @@ def summarise(records: list[dict]) -> list[dict]:
                                "pairs": worst["self_intersecting_pairs"],
                                "rms_dist": worst["rms_dist"], "max_dist": worst["max_dist"],
                                "hausdorff_dist": worst["hausdorff_dist"]},
-        })
+        }
+        if all("condition_number" in r for r in sel):
+            row["condition_number_median"] = float(np.median([r["condition_number"]
+                                                              for r in sel]))
+        for k in INDEX_ERROR_KEYS:
+            e = np.array([r[f"err_{k}"] for r in sel if r["valid"] and f"err_{k}" in r], float)
+            e = e[np.isfinite(e)]
+            if e.size:
+                row[f"err_{k}_median"] = float(np.median(e))
+                row[f"err_{k}_mean"] = float(e.mean())
+        rows.append(row)
     return rows
 
 
@@ -81,13 +120,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--level", type=int, default=4)
     ap.add_argument("--limit", type=int, default=None, help="first N surfaces of each set")
     ap.add_argument("--records", default=None, help="also write every record (JSON)")
+    ap.add_argument("--indices", action="store_true",
+                    help="also the relative errors of Ar, roundness, sphericity, convexity")
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
     records = []
     for ds in [x for x in a.datasets.split(",") if x]:
         surfs = list(load_dataset(ds))[: a.limit]
         for var in [x for x in a.variants.split(",") if x]:
-            records += [census_record(s, ds, var, a.nmax, a.level) for s in surfs]
+            records += [census_record(s, ds, var, a.nmax, a.level, a.indices)
+                        for s in surfs]
     if a.records:
         with open(a.records, "w") as fh:
             json.dump(records, fh, indent=0)

@@ -4,6 +4,8 @@ Public
 ------
 STUDY_KEYS                        indices compared in the error-vs-nmax analysis
 relative_errors(ref, rec, keys)   |rec − ref| / |ref| per index
+original_indices(surface)         indices of an original (the reference of the errors)
+reconstruction_indices(model, s)  indices of a reconstruction, compared with the above
 error_vs_nmax(grains, ...)        rows (one per grain × variant × nmax): indices, errors, time
 summarise_errors(rows, keys)      mean (and max) error and mean run time per variant × nmax
 discretisation_study(grains, ...) rows (grain × level) of indices + Weibull fits per level
@@ -110,6 +112,22 @@ def relative_errors(ref: dict, rec: dict, keys: Iterable[str] = STUDY_KEYS) -> d
     return out
 
 
+def original_indices(surface) -> dict:
+    """Indices of an original grain surface, the reference of every error (dict of
+    :func:`hpcfdem.shapes.indices.shape_indices`)."""
+    from ..shapes.indices import shape_indices
+
+    return shape_indices(surface)
+
+
+def reconstruction_indices(model, surface) -> dict:
+    """Indices of a reconstruction ``surface`` of SH ``model`` (dict of
+    :func:`hpcfdem.shapes.indices.shape_indices`), compared with :func:`original_indices`."""
+    from ..shapes.indices import shape_indices
+
+    return shape_indices(surface)
+
+
 def _indices(surface) -> dict:
     from ..shapes.indices import shape_indices
 
@@ -148,7 +166,7 @@ def error_vs_nmax(
     from ..errors import HpcfdemError
 
     rec_fn = _reconstruct_fn(reconstruct)
-    refs = list(reference) if reference is not None else [_indices(g) for g in grains]
+    refs = list(reference) if reference is not None else [original_indices(g) for g in grains]
     rows = []
     for g, ref in zip(grains, refs, strict=True):
         for variant in variants:
@@ -158,10 +176,10 @@ def error_vs_nmax(
                 with warnings.catch_warnings(record=True) as caught:
                     warnings.simplefilter("always")
                     try:
-                        _, surf, st = rec_fn(g, variant, int(nmax), level)
+                        model, surf, st = rec_fn(g, variant, int(nmax), level)
                         row["wall_s"] = time.perf_counter() - t0
                         row["time_s"] = _fit_time(st, row["wall_s"])
-                        ind = _indices(surf)
+                        ind = reconstruction_indices(model, surf)
                         row.update(ok=True, error="", valid=bool(st.get("valid", True)),
                                    defects="; ".join(st.get("defects", []))[:200])
                     except HpcfdemError as exc:
@@ -616,7 +634,7 @@ def run_report(
         if limit:
             grains = list(grains)[:limit]
         t0 = time.perf_counter()
-        refs = [_indices(g) for g in grains]
+        refs = [original_indices(g) for g in grains]
         ref_rows = [{"grain": g.name, **r} for g, r in zip(grains, refs, strict=True)]
         rows = error_vs_nmax(grains, nmaxs, VARIANTS, level, reconstruct, refs, progress)
         write_rows_csv(rows, out / f"{name}_error_vs_nmax.csv")  # early: the longest part
