@@ -26,8 +26,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 import math
+import time
 import warnings
 
 INDEX_ERROR_KEYS = ("aspect_ratio", "roundness", "sphericity", "convexity")
@@ -62,6 +62,9 @@ def census_record(surface, group: str, variant: str, nmax: int, level: int,
                "rms_dist": st["rms_dist"], "max_dist": st["max_dist"],
                "mean_dist_sym": st["mean_dist_sym"], "hausdorff_dist": st["hausdorff_dist"],
                "condition_number": st["condition_number"]}
+        for k in ("largest_gap_deg", "multi_hit_fraction", "miss_fraction"):
+            if k in st:  # spherical SH: the sampling's coverage and folds
+                rec[k] = st[k]
         if indices:
             rec.update(_index_errors(surface, model, out))
     rec["wall_s"] = time.perf_counter() - t0

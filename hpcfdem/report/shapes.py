@@ -114,18 +114,36 @@ def relative_errors(ref: dict, rec: dict, keys: Iterable[str] = STUDY_KEYS) -> d
 
 def original_indices(surface) -> dict:
     """Indices of an original grain surface, the reference of every error (dict of
-    :func:`hpcfdem.shapes.indices.shape_indices`)."""
-    from ..shapes.indices import shape_indices
+    :func:`hpcfdem.shapes.indices.shape_indices`).
 
-    return shape_indices(surface)
+    Roundness (and the inscribed radius) on the original resampled at 1280 triangles
+    through its sphere map (:func:`hpcfdem.shapes.reconstruct.resample_on_geodesic`,
+    level 3), as every reconstruction's roundness (:func:`reconstruction_indices`): the
+    study computes every roundness on 1280-triangle surfaces, and a roundness measured at
+    two resolutions differs by the resolution alone. The other indices on the surface as
+    it is.
+    """
+    from ..shapes.indices import ROUNDNESS_LEVEL, shape_indices
+    from ..shapes.reconstruct import resample_on_geodesic
+
+    return shape_indices(surface,
+                         roundness_surface=resample_on_geodesic(surface, ROUNDNESS_LEVEL))
 
 
 def reconstruction_indices(model, surface) -> dict:
     """Indices of a reconstruction ``surface`` of SH ``model`` (dict of
-    :func:`hpcfdem.shapes.indices.shape_indices`), compared with :func:`original_indices`."""
-    from ..shapes.indices import shape_indices
+    :func:`hpcfdem.shapes.indices.shape_indices`), compared with :func:`original_indices`.
 
-    return shape_indices(surface)
+    Roundness (and the inscribed radius) on the model evaluated on the level-3 geodesic
+    sphere (1280 triangles; ``surface`` itself when it has them), the other indices on
+    ``surface`` at whatever level it was evaluated.
+    """
+    from ..shapes.geodesic import evaluate_on_geodesic
+    from ..shapes.indices import ROUNDNESS_FACES, ROUNDNESS_LEVEL, shape_indices
+
+    r_surf = (surface if surface.n_faces == ROUNDNESS_FACES
+              else evaluate_on_geodesic(model, ROUNDNESS_LEVEL, name=surface.name))
+    return shape_indices(surface, roundness_surface=r_surf)
 
 
 def _indices(surface) -> dict:

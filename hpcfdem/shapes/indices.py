@@ -8,6 +8,7 @@ principal_dimensions(v, f)         (L, I, S) [m] and the (3, 3) principal axes
 sphericity(volume, area)           Wadell's true sphericity π^(1/3)(6V)^(2/3)/A
 convex_hull_volume(v)              volume of the convex hull [m³] (scipy ConvexHull)
 shape_indices(surface, ...)        dict with every index (keys below)
+ROUNDNESS_FACES, ROUNDNESS_LEVEL   1280 triangles (level 3): where roundness is compared
 
 Definitions (sources in docs/shape_indices.md)
 - Volume V and area A: exact for the triangulation (divergence theorem).
@@ -22,7 +23,13 @@ Definitions (sources in docs/shape_indices.md)
 - sphericity (Wadell 1935) Ψ = π^(1/3)(6V)^(2/3)/A (1 for a sphere, 0.806 for a cube).
 - convexity Cx = V / V_hull (Zhou & Wang 2017 "convexity").
 - roundness: :mod:`hpcfdem.shapes.roundness` (corners' mean radius of curvature over the
-  largest inscribed radius, from :mod:`hpcfdem.shapes.inscribed`).
+  largest inscribed radius, from :mod:`hpcfdem.shapes.inscribed`). It depends on the mesh
+  resolution (coarse meshes under-resolve the sharpest corners), so wherever two
+  roundness values are compared they come from surfaces of :data:`ROUNDNESS_FACES`
+  triangles, as in the source study: ``shape_indices(s, roundness_surface=s1280)``
+  computes roundness and the inscribed radius on the 1280-triangle version of the grain
+  (:func:`hpcfdem.shapes.reconstruct.resample_on_geodesic` for an original, the SH model
+  on a level-3 geodesic sphere for a reconstruction) and the other indices on ``s``.
 """
 
 from __future__ import annotations
@@ -37,6 +44,9 @@ from .surface import (
     surface_area,
     volume_centroid,
 )
+
+ROUNDNESS_FACES = 1280  # triangles of every surface whose roundness is compared (the study's)
+ROUNDNESS_LEVEL = 3  # the geodesic level with ROUNDNESS_FACES = 20·4^3 triangles
 
 INDEX_KEYS = (
     "volume_m3",
@@ -103,6 +113,7 @@ def shape_indices(
     surface: Surface,
     roundness_params=None,
     with_roundness: bool = True,
+    roundness_surface: Surface | None = None,
 ) -> dict[str, float]:
     """Every shape index of a closed outward-oriented surface.
 
@@ -111,6 +122,9 @@ def shape_indices(
     surface : :class:`~hpcfdem.shapes.surface.Surface` (vertices in metres)
     roundness_params : :class:`~hpcfdem.shapes.roundness.RoundnessParams` or None (defaults)
     with_roundness : False skips the inscribed sphere and roundness (NaN in the result)
+    roundness_surface : the same grain at the resolution roundness is compared at
+        (:data:`ROUNDNESS_FACES` triangles); roundness and inscribed_radius_m are computed
+        on it. None: on ``surface`` itself.
 
     Returns
     -------
@@ -150,7 +164,8 @@ def shape_indices(
         from .inscribed import inscribed_sphere
         from .roundness import roundness
 
-        _, r_ins = inscribed_sphere(v, f)
+        rs = surface if roundness_surface is None else roundness_surface
+        _, r_ins = inscribed_sphere(rs.vertices, rs.faces)
         out["inscribed_radius_m"] = r_ins
-        out["roundness"] = roundness(v, f, r_ins, roundness_params)[0]
+        out["roundness"] = roundness(rs.vertices, rs.faces, r_ins, roundness_params)[0]
     return out

@@ -14,6 +14,7 @@ Public
 ------
 reconstruct(surface, variant, nmax, level, ...)   (SHModel, Surface, stats)
 sphere_map(surface, area_weight)                  memoised SphereMap of a surface
+resample_on_geodesic(surface, level)              the input on the geodesic grid (via its map)
 clear_cache()                                     forget memoised maps
 """
 
@@ -65,6 +66,34 @@ def sphere_map(surface: Surface, area_weight: float = 0.9) -> tuple[SphereMap, b
     return pm, False
 
 
+def resample_on_geodesic(surface: Surface, level: int = 3, area_weight: float = 0.9) -> Surface:
+    """The surface resampled on the level-``level`` geodesic grid through its sphere map.
+
+    Each geodesic vertex u_j (:func:`hpcfdem.shapes.geodesic.icosphere`) is located in the
+    surface's spherical image (the bijective map u_i of its vertices, :func:`sphere_map`):
+    the ray from the sphere's centre through u_j crosses the image triangle (i, k, l) at
+    barycentric coordinates (λ_i, λ_k, λ_l) (:func:`hpcfdem.shapes.raycast.radial_locate`),
+    and x_j = λ_i x_i + λ_k x_k + λ_l x_l. Every new vertex lies on the surface and the
+    triangles are those of :func:`evaluate_on_geodesic` at the same level (20·4^level),
+    so an original and its SH reconstructions can be measured on equal meshes (the
+    roundness comparison at 1280 triangles, :data:`hpcfdem.shapes.indices.ROUNDNESS_FACES`).
+    Raises MeshError if a geodesic direction finds no image triangle.
+    """
+    from ..errors import MeshError
+    from .raycast import radial_locate
+
+    pm, _ = sphere_map(surface, area_weight)
+    u, f = icosphere(level)
+    face, bary = radial_locate(pm.points, surface.faces, np.zeros(3), u)
+    if (face < 0).any():
+        raise MeshError(f"{surface.name}: {int((face < 0).sum())} geodesic directions fall "
+                        "outside the spherical image of the surface; its map is not a cover "
+                        "of the sphere")
+    x = np.einsum("nj,njk->nk", bary, surface.vertices[surface.faces[face]])
+    return Surface(x, f.copy(), name=surface.name, source=surface.source,
+                   meta={**surface.meta, "resampled_level": int(level)})
+
+
 class ReconstructionWarning(UserWarning):
     """An SH reconstruction that is not a valid grain (inverted, far outside the input,
     self-intersecting, ...: see the stats' ``defects``)."""
@@ -96,6 +125,7 @@ def reconstruct(
     level: int = 3,
     *,
     centre="mean",
+    sampling: str = "rays",
     area_weight: float = 0.9,
     errors: bool = False,
     warn: bool = True,
@@ -111,6 +141,8 @@ def reconstruct(
     level : geodesic level of the output, 20·4^level triangles
     centre : spherical only: 'mean' of the vertices (default, as in the source study),
         'volume' centroid, or (3,) [m]
+    sampling : spherical only: 'rays' (outermost crossings of 4000 Fibonacci rays, the
+        default) or 'vertices' (the source study's), see :func:`fit_spherical`
     area_weight : λ of the parameterisation's area correction (Cartesian only)
     errors : also measure the distances between input and output, both ways
         (:func:`hpcfdem.shapes.geometry.two_sided_errors`: rms_dist, max_dist from the
@@ -125,7 +157,8 @@ def reconstruct(
     n_faces_out, fit_time_s, fit_cpu_s, param_time_s, param_cpu_s (wall and CPU time),
     param_cached, eval_time_s, condition_number,
     residual_rms_m, residual_max_m, residual_rms_rel (/ d_eq), d_eq_m, volume_in_m3,
-    volume_out_m3, volume_error; spherical: star_shaped, back_facing_area_fraction;
+    volume_out_m3, volume_error; spherical: sampling, star_shaped,
+    back_facing_area_fraction, largest_gap_deg, multi_hit_fraction, miss_fraction;
     Cartesian: flipped_faces, degree, bijective, log_area_ratio_std/p05/p95/max_abs,
     mips_mean, param_iterations, param_weights; always: extent_ratio and sane (see
     :func:`reconstruction_sanity`), valid, defects and self_intersecting_pairs (the
@@ -140,7 +173,7 @@ def reconstruct(
         with warnings.catch_warnings():
             if not warn:
                 warnings.simplefilter("ignore", StarShapeWarning)
-            model = fit_spherical(surface, nmax, centre=centre, warn=warn)
+            model = fit_spherical(surface, nmax, centre=centre, warn=warn, sampling=sampling)
         stats["param_time_s"] = 0.0
         stats["param_cpu_s"] = 0.0
         stats["param_cached"] = False
@@ -197,8 +230,9 @@ def reconstruct(
             f"{surface.name}: {variant} SH at nmax {nmax}, level {level} is not a valid "
             f"surface: {'; '.join(verdict['defects'])}", ReconstructionWarning, stacklevel=2)
     if variant == "spherical":
-        stats["star_shaped"] = ms["star_shaped"]
-        stats["back_facing_area_fraction"] = ms["back_facing_area_fraction"]
+        for k in ("sampling", "star_shaped", "back_facing_area_fraction", "largest_gap_deg",
+                  "multi_hit_fraction", "miss_fraction"):  # fmt: skip
+            stats[k] = ms[k]
     if errors:
         stats.update({k: v for k, v in two_sided_errors(surface, out).items() if k != "d_eq_m"})
     model.stats = {**ms, **{k: v for k, v in stats.items() if k not in ms}}

@@ -1,31 +1,58 @@
 """Least-squares SH fits of a closed surface: spherical r(θ, φ) and Cartesian x, y, z(θ, φ).
 
-Spherical SH (as in the source study): centre c = mean of the vertices (or the volume
-centroid), directions u_i = (x_i − c)/|x_i − c|, radii r_i = |x_i − c|; the (nmax+1)²
-real coefficients minimise Σ_i (r_i − Σ_k c_k R_k(u_i))² over all N vertices, N > (nmax+1)².
+Spherical SH: centre c = mean of the vertices (the source study's choice) or the volume
+centroid; the (nmax+1)² real coefficients minimise Σ_i (r_i − Σ_k c_k R_k(u_i))² over
+sample directions u_i with radii r_i. Two samplings:
+
+- ``sampling="rays"`` (default): u_i the :data:`N_RAYS` Fibonacci directions
+  (:func:`hpcfdem.shapes.star.fibonacci_directions`), r_i the distance from c to the
+  *outermost* crossing of the ray c + t·u_i with the surface
+  (:func:`hpcfdem.shapes.raycast.radial_crossings`). The directions cover the sphere
+  uniformly whatever the grain's shape: their largest gap (the angular radius of the
+  largest empty cap, :func:`direction_gap_deg`) is 2.47°, against a half-wavelength of
+  180°/15 = 12° at nmax 15, and the basis matrix has the condition number 1.004 at nmax 15
+  (1.0 to 1.01 for nmax ≤ 20), so the least-squares problem is well posed and needs no
+  regularisation. The matrix is the same for every grain: its pseudo-inverse is computed
+  once per nmax. On a non-star surface the outermost crossing is the radial envelope of
+  the solid (pockets are filled); ``multi_hit_fraction`` reports the share of rays with
+  more than one crossing. A ray that misses the surface (the centre lies outside the solid,
+  e.g. a banana's vertex mean) samples r = 0, the radial extent of the solid in that
+  direction; the fit warns and its surface is then invalid (r ≤ 0), which the output
+  validation reports.
+- ``sampling="vertices"``: u_i, r_i of the surface's vertices, as in the source study.
+  On elongated grains the vertex directions crowd towards the long axis and leave gaps of
+  17–19° near its equator; at nmax 15 the system is then ill-conditioned (condition
+  numbers of several hundred) and the fit oscillates through the gaps, down to r < 0.
+  Kept to reproduce the study; a condition number above :data:`COND_WARN` warns
+  (:class:`IllConditionedFitWarning`).
 
 Cartesian SH: with a bijective parameterisation u_i ∈ S² of the vertices
 (:mod:`hpcfdem.shapes.parameterise`), three fits x, y, z(u) share one basis matrix,
-3 (nmax+1)² coefficients in all.
+3 (nmax+1)² coefficients in all. Its condition number at nmax 15 is 5–10 on the data
+sets (the area-corrected map spreads the vertices over the sphere), so its invalid
+outputs do not come from ill-conditioning and it gets no regularisation either.
 
 Both report the 2-norm condition number of the basis matrix (ratio of extreme singular
-values) and the residuals at the vertices. A surface that is not star-shaped about the
+values) and the residuals at the samples. A surface that is not star-shaped about the
 centre gets a :class:`StarShapeWarning` and the fit carries on: the resulting bumps and
 protrusions are what the convergence study measures.
 
 Public
 ------
-fit_spherical(surface, nmax, centre='mean')      SHModel (spherical) with stats
+fit_spherical(surface, nmax, centre='mean', sampling='rays')   SHModel (spherical)
 fit_cartesian(surface, nmax, sphere_points)      SHModel (Cartesian) with stats
 radial_visibility(vertices, faces, centre)       area facing away from centre (star test)
 fit_centre(surface, centre)                      the centre a spherical fit uses
-StarShapeWarning                                 warning category for non-star grains
+direction_gap_deg(directions)                    largest empty cap of a direction set [°]
+N_RAYS, COND_WARN                                ray count; condition-number warning level
+StarShapeWarning, IllConditionedFitWarning       warning categories
 """
 
 from __future__ import annotations
 
 import time
 import warnings
+from functools import lru_cache
 
 import numpy as np
 
@@ -37,6 +64,15 @@ from .surface import Surface, face_normals, volume_centroid
 
 class StarShapeWarning(UserWarning):
     """The surface is not star-shaped about the spherical-SH centre (rays hit it > once)."""
+
+
+class IllConditionedFitWarning(UserWarning):
+    """The least-squares system of an SH fit has a condition number above COND_WARN."""
+
+
+N_RAYS = 4000  # Fibonacci ray directions of a spherical fit: largest gap 2.47 degrees
+COND_WARN = 100.0  # condition number above which a fit warns (rays: 1.004 at nmax 15)
+SAMPLINGS = ("rays", "vertices")
 
 
 def fit_centre(surface: Surface, centre="mean") -> np.ndarray:
@@ -100,31 +136,95 @@ def _check_counts(surface: Surface, nmax: int, what: str) -> int:
     return ncoef
 
 
-def fit_spherical(surface: Surface, nmax: int, centre="mean", warn: bool = True) -> SHModel:
-    """Fit r(θ, φ) = Σ c_k R_k(θ, φ) [m] by least squares over all vertices.
+def direction_gap_deg(directions: np.ndarray) -> float:
+    """Largest gap [°] of a set of unit vectors (n, 3) on the sphere.
+
+    The angular radius of the largest cap that contains no direction: the largest angular
+    circumradius of the facets of their convex hull (the spherical Delaunay triangles;
+    each facet's circumcentre on the sphere is its outward unit normal n, its radius
+    arccos(n · p) for any of its corners p). 180° when the directions do not surround the
+    origin (all of them in one hemisphere).
+    """
+    from scipy.spatial import ConvexHull
+
+    u = np.asarray(directions, np.float64)
+    u = u / np.linalg.norm(u, axis=1, keepdims=True)
+    hull = ConvexHull(u)
+    if (hull.equations[:, 3] >= 0.0).any():  # origin on or outside the hull
+        return 180.0
+    cosr = np.einsum("ij,ij->i", hull.equations[:, :3], u[hull.simplices[:, 0]])
+    return float(np.degrees(np.arccos(np.clip(cosr.min(), -1.0, 1.0))))
+
+
+@lru_cache(maxsize=32)
+def _ray_system(nmax: int, n_rays: int):
+    """Directions (n_rays, 3), pseudo-inverse ((nmax+1)², n_rays) and condition number
+    of the ray-sampled basis: one SVD per (nmax, n_rays), shared by every grain."""
+    from .star import fibonacci_directions
+
+    dirs = fibonacci_directions(n_rays)
+    u, s, vt = np.linalg.svd(sb.real_sh_dirs(nmax, dirs), full_matrices=False)
+    cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+    pinv = (vt.T / s) @ u.T
+    dirs.flags.writeable = False
+    pinv.flags.writeable = False
+    return dirs, pinv, cond, direction_gap_deg(dirs)
+
+
+def fit_spherical(surface: Surface, nmax: int, centre="mean", warn: bool = True,
+                  sampling: str = "rays", n_rays: int = N_RAYS) -> SHModel:  # fmt: skip
+    """Fit r(θ, φ) = Σ c_k R_k(θ, φ) [m] by least squares (see the module docstring).
 
     Parameters
     ----------
     surface : closed outward Surface [m]
-    nmax : maximum degree; needs N_vertices > (nmax+1)²
+    nmax : maximum degree; needs more samples than (nmax+1)²
     centre : 'mean' (the study's choice), 'volume' (centroid of the solid) or (3,) [m]
     warn : issue a StarShapeWarning for a grain that is not star-shaped about the centre
+        and an IllConditionedFitWarning above :data:`COND_WARN`
+    sampling : 'rays' (outermost crossing of ``n_rays`` Fibonacci rays from the centre)
+        or 'vertices' (the surface's vertices, the source study's sampling)
+    n_rays : number of ray directions (``sampling='rays'``)
 
     Returns
     -------
-    SHModel with stats: condition_number, rank, residual_rms_m, residual_max_m,
-    star_shaped, back_facing_area_fraction, fit_time_s (wall, basis + solve), fit_cpu_s.
+    SHModel with stats: sampling, n_points, condition_number, rank, largest_gap_deg (of
+    the sample directions), residual_rms_m, residual_max_m (at the samples),
+    multi_hit_fraction (rays with more than one crossing) and miss_fraction (rays with
+    none: the centre lies outside the solid there; NaN for vertex sampling), star_shaped,
+    strictly_star_shaped, back_facing_faces, back_facing_area_fraction
+    (:func:`radial_visibility`), fit_time_s (wall, sampling + solve), fit_cpu_s.
     """
+    if sampling not in SAMPLINGS:
+        raise FitError(f"sampling must be one of {SAMPLINGS}, got {sampling!r}")
     t0, c0 = time.perf_counter(), time.process_time()
-    _check_counts(surface, nmax, "spherical")
     c = fit_centre(surface, centre)
-    d = surface.vertices - c
-    r = np.linalg.norm(d, axis=1)
-    if (r <= 0).any():
-        raise FitError(f"spherical SH fit of {surface.name!r}: a vertex sits on the centre")
-    b = sb.real_sh_dirs(nmax, d)
-    coef, cond, rank = _lstsq(b, r)
-    res = r - b @ coef
+    ncoef = sb.n_coeffs(nmax)
+    if sampling == "rays":
+        from .raycast import radial_crossings
+
+        if n_rays <= ncoef:
+            raise FitError(f"spherical SH fit of {surface.name!r}: {n_rays} rays but "
+                           f"(nmax+1)^2 = {ncoef} unknowns for nmax={nmax}; use more rays")
+        dirs, pinv, cond, gap = _ray_system(int(nmax), int(n_rays))
+        r, crossings = radial_crossings(surface.vertices, surface.faces, c, dirs)
+        miss = float(np.count_nonzero(crossings == 0) / n_rays)
+        coef = pinv @ r
+        fitted = sb.real_sh_dirs(nmax, dirs) @ coef
+        rank = ncoef
+        multi = float(np.count_nonzero(crossings > 1) / n_rays)
+    else:
+        _check_counts(surface, nmax, "spherical")
+        d = surface.vertices - c
+        r = np.linalg.norm(d, axis=1)
+        if (r <= 0).any():
+            raise FitError(f"spherical SH fit of {surface.name!r}: a vertex sits on the centre")
+        b = sb.real_sh_dirs(nmax, d)
+        coef, cond, rank = _lstsq(b, r)
+        fitted = b @ coef
+        gap = direction_gap_deg(d)
+        multi = miss = float("nan")
+    res = r - fitted
     t_fit, c_fit = time.perf_counter() - t0, time.process_time() - c0
     vis = radial_visibility(surface.vertices, surface.faces, c)
     if warn and not vis["star_shaped"]:
@@ -135,13 +235,28 @@ def fit_spherical(surface: Surface, nmax: int, centre="mean", warn: bool = True)
             StarShapeWarning,
             stacklevel=2,
         )
+    if warn and miss > 0:
+        warnings.warn(
+            f"{surface.name}: the spherical-SH centre lies outside the solid ({miss:.1%} of "
+            "the rays from it miss the surface, r = 0 there); the reconstruction will not "
+            "be a valid surface (use centre='volume' or --variant cartesian)",
+            StarShapeWarning, stacklevel=2)
+    if warn and cond > COND_WARN:
+        warnings.warn(
+            f"{surface.name}: spherical SH fit at nmax {nmax} is ill-conditioned (condition "
+            f"number {cond:.3g}, largest gap between sample directions {gap:.1f} deg); "
+            "use sampling='rays'", IllConditionedFitWarning, stacklevel=2)
     stats = {
-        "n_points": int(surface.n_vertices),
+        "sampling": sampling,
+        "n_points": int(len(r)),
         "centre_rule": centre if isinstance(centre, str) else "given",
         "condition_number": cond,
         "rank": rank,
+        "largest_gap_deg": gap,
         "residual_rms_m": float(np.sqrt(np.mean(res**2))),
         "residual_max_m": float(np.abs(res).max()),
+        "multi_hit_fraction": multi,
+        "miss_fraction": miss,
         "fit_time_s": t_fit,
         "fit_cpu_s": c_fit,
         **vis,

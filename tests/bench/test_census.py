@@ -31,3 +31,16 @@ def test_summary_counts_invalid_and_defect_names():
     assert (r["surfaces"], r["invalid"], r["invalid_but_sane"]) == (3, 2, 1)
     assert r["defects"] == {"non-positive-radius": 2, "self-intersecting": 1}
     assert r["most_crossings"]["grain"] == "b" and r["hausdorff_dist_max"] == 0.5
+
+
+def test_record_with_index_errors_and_the_spherical_coverage():
+    u, f = icosphere(3)
+    s = Surface(u * np.array([6e-4, 4e-4, 3e-4]), f, name="ell")
+    r = census_record(s, "toy", "spherical", 8, 3, indices=True)
+    assert r["largest_gap_deg"] < 3 and r["multi_hit_fraction"] == 0.0
+    for k in ("aspect_ratio", "sphericity", "convexity"):
+        assert 0 <= r[f"err_{k}"] < 0.02, k
+    assert 0 <= r["err_roundness"] < 0.1
+    row = summarise([r])[0]
+    assert row["err_roundness_median"] == r["err_roundness"]
+    assert row["condition_number_median"] < 1.01

@@ -171,9 +171,11 @@ def test_cli_is_registered():
 
 def test_error_vs_nmax_with_the_real_sh_code():
     pytest.importorskip("hpcfdem.shapes.reconstruct")
-    v, f = M.ellipsoid(1.0e-3, 0.8e-3, 0.6e-3, level=3)
+    # level 4: the spherical fit samples the input's flat triangles, so input and output
+    # each lose their chord volume (1 % at level 3, 0.26 % at level 4)
+    v, f = M.ellipsoid(1.0e-3, 0.8e-3, 0.6e-3, level=4)
     g = Surface(v, f, name="ell")
-    rows = rs.error_vs_nmax([g], [2, 10], level=3)
+    rows = rs.error_vs_nmax([g], [2, 10], level=4)
     assert all(r["ok"] for r in rows) and len(rows) == 4
     for r in rows:
         if r["nmax"] == 10:  # an ellipsoid is smooth: both variants converge fast

@@ -126,3 +126,18 @@ def test_without_roundness_gives_nan():
     ind = shape_indices(Surface(v, f), with_roundness=False)
     assert np.isnan(ind["roundness"]) and np.isnan(ind["inscribed_radius_m"])
     assert ind["sphericity"] == pytest.approx(1.0, abs=1e-2)
+
+
+def test_roundness_on_a_given_roundness_surface():
+    """roundness and the inscribed radius come from ``roundness_surface``, the rest from
+    the surface itself (the 1280-triangle comparison of the report)."""
+    from hpcfdem.shapes.indices import ROUNDNESS_FACES, ROUNDNESS_LEVEL
+
+    assert ROUNDNESS_FACES == 20 * 4**ROUNDNESS_LEVEL == 1280
+    fine = Surface(*M.ellipsoid(3.0, 2.0, 1.0, level=5))
+    coarse = Surface(*M.ellipsoid(3.0, 2.0, 1.0, level=3))
+    ind = shape_indices(fine, roundness_surface=coarse)
+    own_fine, own_coarse = shape_indices(fine), shape_indices(coarse)
+    assert ind["roundness"] == own_coarse["roundness"] != own_fine["roundness"]
+    assert ind["inscribed_radius_m"] == own_coarse["inscribed_radius_m"]
+    assert ind["volume_m3"] == own_fine["volume_m3"] and ind["area_m2"] == own_fine["area_m2"]

@@ -18,7 +18,8 @@ _spec.loader.exec_module(H)
 def test_spherical_reconstruction_of_band_limited_grain_is_exact():
     c = H.star_coeffs(nmax=8, seed=21)
     s = H.sh_star(c, level=3)
-    model, out, st = reconstruct(s, "spherical", 8, 4, centre=np.zeros(3), errors=True)
+    model, out, st = reconstruct(s, "spherical", 8, 4, centre=np.zeros(3), errors=True,
+                                 sampling="vertices")  # the vertices lie on it exactly
     assert out.n_faces == 5120
     np.testing.assert_allclose(model.coefficients, c, rtol=1e-8, atol=1e-12 * c[0])
     # original vertices lie on the exact surface; the level-4 facets sit within chord error
@@ -111,3 +112,19 @@ def test_sanity_flags_blown_up_and_inverted_reconstructions():
     blown[7] *= 300.0  # one vertex flung far away, as a diverged fit does
     assert reconstruction_sanity(grain, Surface(blown, f))[0] is False
     assert reconstruction_sanity(grain, Surface(u * 5e-4, f[:, ::-1]))[0] is False  # inverted
+
+
+def test_resample_on_geodesic_lies_on_the_input_with_the_geodesic_triangles():
+    from hpcfdem.shapes.convergence import point_mesh_distance
+    from hpcfdem.shapes.geodesic import icosphere
+    from hpcfdem.shapes.reconstruct import resample_on_geodesic
+    from hpcfdem.shapes.surface import enclosed_volume
+
+    s, _ = H.cart_surface(H.banana_coeffs(nmax=6), level=4)  # non-star: needs the map
+    r = resample_on_geodesic(s, 3)
+    assert r.n_faces == 1280
+    np.testing.assert_array_equal(r.faces, icosphere(3)[1])
+    size = np.ptp(s.vertices, axis=0).max()
+    assert point_mesh_distance(r.vertices, s.vertices, s.faces).max() < 1e-12 * size
+    v0, v1 = enclosed_volume(s.vertices, s.faces), enclosed_volume(r.vertices, r.faces)
+    assert 0.9 * v0 < v1 < v0  # chords of a convex-ish surface cut a little off
