@@ -48,8 +48,11 @@ def _index_errors(surface, model, out) -> dict:
 
 def census_record(surface, group: str, variant: str, nmax: int, level: int,
                   indices: bool = False) -> dict:  # fmt: skip
-    """Verdict and errors of one reconstruction (a dict of plain values); ``indices`` adds
-    the relative index errors err_<key> of :data:`INDEX_ERROR_KEYS`."""
+    """Verdict and errors of one reconstruction (a dict of plain values): valid, defects,
+    self_intersecting_pairs, sane, the one- and two-sided distances / d_eq, the fit's
+    condition_number and, for spherical SH, largest_gap_deg, multi_hit_fraction and
+    miss_fraction of its sampling; ``indices`` adds the relative index errors err_<key>
+    of :data:`INDEX_ERROR_KEYS`."""
     from ..shapes.reconstruct import reconstruct
 
     t0 = time.perf_counter()

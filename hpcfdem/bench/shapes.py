@@ -7,7 +7,9 @@ evaluated on a level-3 geodesic sphere. Surfaces are dealt to the ranks largest 
 prints one JSON object: wall time of the parallel section, per-surface medians of the
 parameterisation, the fits and the evaluations (wall and CPU time: on a shared machine
 the CPU time is the figure that does not depend on the other jobs' load), the map quality
-over all surfaces (flipped faces, bijective count, log-area-ratio spread) and the machine.
+over all surfaces (flipped faces, bijective count, log-area-ratio spread), the median
+share of the spherical fit's rays that cross the surface more than once per data set
+and the machine.
 
 Run from a plain shell, ``--ranks 2`` (default) re-launches itself under
 ``mpiexec -n 2`` with one BLAS thread per rank; under mpiexec it runs directly.
@@ -85,6 +87,7 @@ def bench_surface(surface, nmax: int = 15, level: int = 3) -> dict:
         "cond_cartesian": cart.stats["condition_number"],
         "cond_spherical": sph.stats["condition_number"],
         "star_shaped": sph.stats["star_shaped"],
+        "multi_hit_fraction": sph.stats.get("multi_hit_fraction", float("nan")),
     }
 
 
@@ -166,6 +169,7 @@ def summarise(records: list[dict], wall_s: float) -> dict:
         sel = [r for r in records if r["group"] == g]
         out[f"{g}_median_param_s"] = _median([r["param_time_s"] for r in sel])
         out[f"{g}_median_log_area_ratio_std"] = _median([r["log_area_ratio_std"] for r in sel])
+        out[f"{g}_median_multi_hit_fraction"] = _median([r["multi_hit_fraction"] for r in sel])
     out["per_rank_work_s"] = {
         int(k): float(np.sum([r["param_time_s"] + r["fit_cartesian_s"] + r["fit_spherical_s"]
                               + r["eval_cartesian_s"] + r["eval_spherical_s"]

@@ -15,15 +15,19 @@ Sources and validation
   datasets    lbs82, frag46 by name, built once and cached
 Spherical harmonics
   sh_basis    real orthonormal SH (stable recurrence), real ↔ complex anm coefficients
-  sh_fit      fit_spherical r(θ,φ), fit_cartesian x,y,z(θ,φ) by least squares
+  sh_fit      fit_spherical r(θ,φ) (ray-cast radii on 4000 directions), fit_cartesian
+              x,y,z(θ,φ), by least squares; condition number and sample-direction gap
+  raycast     rays from one centre: outermost crossing, crossing count, located face
   parameterise  bijective map of a genus-0 surface onto the unit sphere (no flipped faces)
   geodesic    icosphere(k): 20·4^k faces; evaluate_on_geodesic(model, k) → Surface
   sh_model    SHModel, HDF5 and anm I/O
-  reconstruct reconstruct(surface, variant, nmax, level) → (SHModel, Surface, stats)
+  reconstruct reconstruct(surface, variant, nmax, level) → (SHModel, Surface, stats);
+              resample_on_geodesic: an input on the geodesic grid through its sphere map
   convergence error against run time over nmax (point-to-mesh distances, volume)
   geometry    point-surface distance (trimesh), one- and two-sided (Hausdorff) errors
 Measures
   indices     shape_indices: L, I, S, elongation, flatness, Ar, sphericity, convexity, roundness
+              (compared on 1280-triangle surfaces: ROUNDNESS_FACES)
   inscribed   largest inscribed sphere (distance field, 1 % of radius)
   curvature, roundness   discrete curvature (Meyer et al. 2003), 3-D roundness (Zhao & Wang)
   quality     n_A, n_H, valence of surface meshes

@@ -20,17 +20,22 @@ sample directions u_i with radii r_i. Two samplings:
   direction; the fit warns and its surface is then invalid (r ≤ 0), which the output
   validation reports.
 - ``sampling="vertices"``: u_i, r_i of the surface's vertices, as in the source study.
-  On elongated grains the vertex directions crowd towards the long axis and leave gaps of
-  17–19° near its equator; at nmax 15 the system is then ill-conditioned (condition
-  numbers of several hundred) and the fit oscillates through the gaps, down to r < 0.
+  The vertex directions crowd towards the long axis of an elongated grain and leave gaps
+  near its equator (largest gap 10–22° on the data sets); at nmax 15 the system is then
+  ill-conditioned (condition numbers up to 594 on lbs82, 8267 on frag46) and the fit
+  oscillates through the gaps, down to r < 0.
   Kept to reproduce the study; a condition number above :data:`COND_WARN` warns
   (:class:`IllConditionedFitWarning`).
 
 Cartesian SH: with a bijective parameterisation u_i ∈ S² of the vertices
 (:mod:`hpcfdem.shapes.parameterise`), three fits x, y, z(u) share one basis matrix,
-3 (nmax+1)² coefficients in all. Its condition number at nmax 15 is 5–10 on the data
-sets (the area-corrected map spreads the vertices over the sphere), so its invalid
-outputs do not come from ill-conditioning and it gets no regularisation either.
+3 (nmax+1)² coefficients in all. Its condition number at nmax 15 is 5–40 on the valid
+outputs of the data sets (median 7–8), but 50–524 on 5 of the 6 frag46 outputs that
+self-intersect (the sixth: 10), where the map crowds the vertex images and leaves gaps.
+Filling the gaps (the vertex rows plus 4000 uniform rows x(u_j) read off the map, an
+equal-weight data-driven Tikhonov term) removes those 5 crossings but raises the
+sphericity error of valid fragments about threefold; it is documented in
+docs/shape_indices.md and not applied.
 
 Both report the 2-norm condition number of the basis matrix (ratio of extreme singular
 values) and the residuals at the samples. A surface that is not star-shaped about the
