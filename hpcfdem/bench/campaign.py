@@ -43,13 +43,18 @@ FULL_TRAVEL_M = 6e-5
 PAPER_GRAINS = 128
 
 
-def _job_toml(dataset_pairs: list[tuple[str, int]], steps: int, levels: list[int]) -> str:
+def _job_toml(dataset_pairs: list[tuple[str, int]], steps: int, levels: list[int],
+              overrides: tuple[str, ...] = ()) -> str:
+    """A reduced campaign: crushes cut to ``steps`` platen steps of 2 nm (the scene's
+    ``overrides`` apply, except the platen speed: the travel per step is what the short
+    crushes measure the cost of)."""
     grains = ", ".join(f'{{dataset = "{d}", count = {n}}}' for d, n in dataset_pairs)
+    over = ", ".join(json.dumps(o) for o in overrides)
     return (
         'name = "bench"\nstage = "full"\n'
         f"grains = [{grains}]\n"
         f"[shape]\nnmax = 15\nlevels = {levels}\n"
-        f"[crush]\nmax_displacement_m = {steps * STEP_M!r}\n"
+        f"[crush]\nmax_displacement_m = {steps * STEP_M!r}\noverrides = [{over}]\n"
         "[schedule]\nprogress_every_s = 1e9\n"
     )
 
@@ -121,13 +126,15 @@ def contact_model(short: dict, probe: dict) -> dict:
 
 
 def project(data: dict, n_grains: int = PAPER_GRAINS, ranks=(1, 2),
-            contact: dict | None = None) -> dict:
+            contact: dict | None = None, speed: float = 0.0) -> dict:
     """Projected cost of the full campaign from a finished campaign file's rows.
 
     ``data`` from :func:`hpcfdem.campaign.store.read_campaign` (short crushes);
     ``contact`` from :func:`contact_model` adds the fragment-contact cost
     extra(level) · contact_fraction · steps_full, extra(level) = extra(ref) ·
-    (level/ref)^p. Returns per-task medians [s] by variant and level, the fit cost per
+    (level/ref)^p. ``speed`` [m/s] > 0: the full crush runs at that platen speed, so
+    steps_full = 0.06 mm / (speed · dt) with each task's own stable dt; 0: the study's
+    2 nm per step. Returns per-task medians [s] by variant and level, the fit cost per
     grain and variant, the serial total and the largest-first makespan per rank count [h].
     """
     from ..campaign.store import FIT_COLUMNS, column
@@ -141,7 +148,10 @@ def project(data: dict, n_grains: int = PAPER_GRAINS, ranks=(1, 2),
     reused = data["meta/fit_reused"] == 1
     shape_wo_fit = data["meta/shape_s"] - np.where(reused, 0.0, fit_s)
     setup = data["meta/crush_s"] - s_step * steps
-    full_steps = FULL_TRAVEL_M / STEP_M
+    if speed > 0:
+        full_steps = FULL_TRAVEL_M / (speed * column(data, "crush/summary", "dt_s"))
+    else:
+        full_steps = np.full(steps.shape, FULL_TRAVEL_M / STEP_M)
     task = shape_wo_fit + data["meta/mesh_s"] + setup + s_step * full_steps
     if contact and contact["extra_s_per_step"]:
         ref = max(contact["extra_s_per_step"])
@@ -158,6 +168,7 @@ def project(data: dict, n_grains: int = PAPER_GRAINS, ranks=(1, 2),
             sel = ok & (var == v) & (lev == lv)
             c = float(np.median(task[sel]))
             per[f"{v}_{lv}"] = {"task_s": round(c, 3),
+                                "steps_full": int(np.median(full_steps[sel])),
                                 "s_per_step_no_contact": float(np.median(s_step[sel])),
                                 "tets": int(np.median(data["meshes/n_tets"][sel]))}
             # the fit of a grain x variant is paid once, by its largest (first) task
@@ -181,7 +192,8 @@ def run(args) -> int:
     work.mkdir(parents=True, exist_ok=True)
     levels = [80, 320, 1280, 5120]
     job = work / "bench.toml"
-    job.write_text(_job_toml(sets, args.steps, levels))
+    over = tuple(args.set)
+    job.write_text(_job_toml(sets, args.steps, levels, over))
     warm = work / "warmup.toml"
     warm.write_text(_job_toml([(sets[0][0], 1)], 20, [80]))
     t_warm = _launch(1, warm, work / "warmup.h5", args.timeout)
@@ -215,14 +227,18 @@ def run(args) -> int:
         contact = None
         if args.probe:
             probe_job = work / "probe.toml"
-            probe_job.write_text(_job_toml(sets, int(FULL_TRAVEL_M / STEP_M), [80, 320]))
+            probe_job.write_text(_job_toml(sets, int(FULL_TRAVEL_M / STEP_M), [80, 320], over))
             t_probe = _launch(1, probe_job, work / "probe.h5", args.timeout)
             contact = contact_model(data1, read_campaign(work / "probe.h5"))
             contact["probe_wall_s"] = round(t_probe, 1)
-        proj = project(data1, PAPER_GRAINS, tuple(ranks), contact)
+        proj = project(data1, PAPER_GRAINS, tuple(ranks), contact, args.speed)
+        n_full = (f"0.06 mm / ({args.speed:g} m/s x each task's dt) steps" if args.speed > 0
+                  else "30000 steps (0.06 mm at 2 nm/step)")
+        proj["speed_m_per_s"] = args.speed or None
+        proj["overrides"] = list(over)
         proj["assumptions"] = (
-            "crush cost = set-up + measured pre-contact s/step x 30000 steps (0.06 mm at "
-            "2 nm/step) + fragment-contact extra s/step x contact fraction x 30000, the "
+            f"crush cost = set-up + measured pre-contact s/step x {n_full} + "
+            "fragment-contact extra s/step x contact fraction x the same steps, the "
             "extra measured on full-travel crushes at 80 and 320 triangles and extrapolated"
             " as a power of the level"
             + ("" if contact else " (probe skipped: contact cost NOT included)")
@@ -248,6 +264,12 @@ def register(sub) -> None:
                    help="platen steps per crush in the reduced campaign [500]")
     p.add_argument("--timeout", type=float, default=1800.0, help="per launch [s]")
     p.add_argument("--keep", help="keep the files in this folder")
+    p.add_argument("--speed", type=float, default=0.0,
+                   help="project full crushes at this platen speed [m/s] (default: the "
+                        "study's 2 nm per step)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="scene override of the crushes, e.g. timestep.pair_mass_scaling="
+                        "0.25 (repeatable)")
     p.add_argument("--no-probe", dest="probe", action="store_false",
                    help="skip the full-travel contact probe (levels 80, 320, 1 rank)")
     p.set_defaults(func=run)

@@ -31,6 +31,11 @@ Fragment contact, switched on by the solver at the first failure (no search befo
   carried over rebuilds by a stable key (:func:`pair_keys`, :func:`carry_armed`).
   Without this rule a newly found pair could start at a depth of up to d_max, and its
   penalty energy ½ k d² appeared in one step (the G_c ÷ 100 case of the stability bench).
+  The tolerance is a thousandth of the margin: at a tenth (a few µm on the bundled
+  spheres, more than the depth limit of their thinnest tets) a pair found that deep was
+  armed at once and booked ½ k d² in one step. A node that goes
+  deeper than d_max disarms its pair: the penalty let go of it there (its energy left the
+  ledger), so coming back within d_max from behind must not switch it on at depth again.
 * friction (``contact_forces_friction``, ``contact.friction``): Coulomb with a tangential
   penalty spring per pair (Cundall–Strack stick–slip with history, as at the platens; a
   history-free velocity-regularised law is unstable in explicit time at these masses),
@@ -47,7 +52,9 @@ import math
 import numpy as np
 from numba import njit
 
-ARM_TOLERANCE = 0.1  # a new pair is armed if d ≥ −ARM_TOLERANCE × margin (see above)
+# a new pair is armed if d ≥ −ARM_TOLERANCE × margin (see above): arming at depth d books
+# ½ k d² at once, so the tolerance only absorbs round-off at coincident crack faces
+ARM_TOLERANCE = 1e-3
 
 
 @njit(cache=True, fastmath=True)
@@ -249,8 +256,9 @@ def contact_forces_friction(x, v, faces, cand_node, cand_face, kc, d_max, armed,
     faces : (m, 3) contact faces (outward);  cand_node, cand_face : (k,) candidate pairs
     kc : penalty stiffness per contact [N/m]
     d_max : (m,) deepest penetration treated per face [m] (half its tet's height)
-    armed : (k,) uint8 per pair, 1 once the pair was seen with d ≥ −arm_tol (updated in
-        place; an unarmed pair never pushes: no penetration is accepted at detection)
+    armed : (k,) uint8 per pair, 1 once the pair was seen with d ≥ −arm_tol, 0 again
+        once seen with d < −d_max (updated in place; an unarmed pair never pushes: no
+        penetration is accepted at detection or on the way back from beyond d_max)
     arm_tol : arming tolerance [m] (``ARM_TOLERANCE`` × the broad-phase margin)
     mu : Coulomb coefficient (0: frictionless)
     dt : time step [s];  ut : (k, 3) tangential spring per pair [m], updated in place
@@ -291,6 +299,8 @@ def contact_forces_friction(x, v, faces, cand_node, cand_face, kc, d_max, armed,
         d = rx * nx + ry * ny + rz * nz
         if d >= -arm_tol:
             armed[q] = 1
+        elif d < -d_max[fi]:
+            armed[q] = 0  # let go beyond d_max: re-armed only from in front of the face
         inside = armed[q] != 0 and d < 0.0 and d >= -d_max[fi]
         wa = 0.0
         wb = 0.0

@@ -106,9 +106,7 @@ def radial_visibility(vertices: np.ndarray, faces: np.ndarray, centre: np.ndarra
     surfaces have sub-voxel wiggles that face away, so ``star_shaped`` allows a back-facing
     area fraction up to ``tolerance`` (default 0.5 %). Measured about the vertex mean: the
     82 lbs82 grains reach at most 0.43 % (all star-shaped by the ray test of
-    :mod:`hpcfdem.shapes.star`); the 39 frag46 fragments that the ray test calls non-star
-    have 0.52 % or more; 2 of its 7 star-shaped fragments (0.50 %, 0.65 %) are flagged here
-    too. Returns ``star_shaped``, ``strictly_star_shaped``, ``back_facing_faces`` and
+    :mod:`hpcfdem.shapes.star`). Returns ``star_shaped``, ``strictly_star_shaped``, ``back_facing_faces`` and
     ``back_facing_area_fraction``.
     """
     n = face_normals(vertices, faces)

@@ -109,3 +109,26 @@ def test_unarmed_kernel_pair_arms_in_front_of_the_plane():
     x[3, 2] = -0.1
     e, nact = contact_forces(x, faces, cn, cf, 1e6, np.array([0.5]), armed, 1e-3, f)
     assert nact == 1 and np.isclose(e, 0.5 * 1e6 * 0.01) and np.isclose(f[3, 2], 1e5)
+
+
+def test_pair_that_went_beyond_d_max_does_not_push_on_its_way_back():
+    x = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.2, 0.2, 1e-2]])
+    faces = np.array([[0, 1, 2]])
+    cn, cf = np.array([3]), np.array([0])
+    armed = np.zeros(1, np.uint8)
+    f = np.zeros_like(x)
+    dmax = np.array([0.5])
+    contact_forces(x, faces, cn, cf, 1e6, dmax, armed, 1e-3, f)  # in front: armed
+    x[3, 2] = -0.2  # pushed
+    e, nact = contact_forces(x, faces, cn, cf, 1e6, dmax, armed, 1e-3, f)
+    assert nact == 1
+    x[3, 2] = -0.6  # through the face's depth: let go, and disarmed
+    e, nact = contact_forces(x, faces, cn, cf, 1e6, dmax, armed, 1e-3, f)
+    assert nact == 0 and armed[0] == 0
+    x[3, 2] = -0.3  # back within d_max from behind: no energy from nothing
+    f[:] = 0.0
+    e, nact = contact_forces(x, faces, cn, cf, 1e6, dmax, armed, 1e-3, f)
+    assert e == 0.0 and nact == 0 and not f.any()
+    x[3, 2] = 1e-2  # only in front of the face again does it re-arm
+    contact_forces(x, faces, cn, cf, 1e6, dmax, armed, 1e-3, f)
+    assert armed[0] == 1
