@@ -106,8 +106,8 @@ def radial_visibility(vertices: np.ndarray, faces: np.ndarray, centre: np.ndarra
     surfaces have sub-voxel wiggles that face away, so ``star_shaped`` allows a back-facing
     area fraction up to ``tolerance`` (default 0.5 %). Measured about the vertex mean: the
     82 lbs82 grains reach at most 0.43 % (all star-shaped by the ray test of
-    :mod:`hpcfdem.shapes.star`). Returns ``star_shaped``, ``strictly_star_shaped``, ``back_facing_faces`` and
-    ``back_facing_area_fraction``.
+    :mod:`hpcfdem.shapes.star`). Returns ``star_shaped``, ``strictly_star_shaped``,
+    ``back_facing_faces`` and ``back_facing_area_fraction``.
     """
     n = face_normals(vertices, faces)
     s = np.einsum("ij,ij->i", n, vertices[faces[:, 0]] - centre)
