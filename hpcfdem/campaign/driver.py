@@ -25,8 +25,14 @@ one per rank.
 
 Every rank writes its own tasks' rows (independent MPI-IO) and marks a task done only
 after its rows are synced (:meth:`CampaignStore.write_task`). A task that raises is
-recorded with its error (status 2) and the campaign goes on. ``resume`` re-opens the
-file and skips every task marked done (``retry_failed`` re-runs the failed ones).
+recorded with its error (status 2) and the campaign goes on. With
+``schedule.isolation = "process"`` (the default) a rank runs its one-rank tasks in a
+child process (:class:`hpcfdem.campaign.worker.TaskWorker`): a task that kills that
+process (a segmentation fault in gmsh or a numba kernel, the out-of-memory killer) is
+recorded as failed with the signal and the stage it died in, keeping the rows it had
+sent, and the rank starts a new child for its next task. ``resume`` re-opens the file
+and skips every task marked done, failed ones included (``retry_failed`` re-runs them),
+so a task that crashes its process is never run again by a plain resume.
 
 Imbalance of a run: busy time per rank b_r (sum of its task wall times),
 imbalance = max(b) / mean(b) − 1, efficiency = Σ b / (ranks · wall); both are stored
@@ -170,27 +176,38 @@ class _Runner:
     """One rank's side of the run: executes tasks and writes their rows."""
 
     def __init__(self, cfg, store, ctx, stage_fn, comm, row_of: dict[int, int],
-                 attempts: np.ndarray):
+                 attempts: np.ndarray, worker=None):
         self.cfg, self.store, self.ctx, self.stage_fn = cfg, store, ctx, stage_fn
         self.comm, self.row_of, self.attempts = comm, row_of, attempts
+        self.worker = worker
         self.busy = 0.0
         self.ran = 0
         self.failed = 0
+        self.fits = 0
 
     def execute(self, task: Task, gcomm, write: bool) -> bool:
-        """Run ``task`` on this rank (group ``gcomm``); the group leader writes the rows."""
+        """Run ``task`` on this rank (group ``gcomm``); the group leader writes the rows.
+
+        A one-rank task goes to the rank's task process when there is one; a group task
+        runs here (its crush communicates over ``gcomm``).
+        """
         from .store import TaskResult
 
         t_start = time.time()
         t0 = time.perf_counter()
-        res = TaskResult()
-        error = ""
-        try:
-            self.stage_fn(task, self.ctx, gcomm, res)
-        except Exception as exc:  # recorded, the campaign goes on
-            error = f"{type(exc).__name__}: {exc}"
-            tb = traceback.format_exc(limit=4)
-            res.stats["traceback"] = tb[-1500:]
+        if self.worker is not None and gcomm.Get_size() == 1:
+            res, error, fits = self.worker.run(task)
+            self.fits += fits
+        else:
+            res, error = TaskResult(), ""
+            fits0 = self.ctx.n_fits
+            try:
+                self.stage_fn(task, self.ctx, gcomm, res)
+            except Exception as exc:  # recorded, the campaign goes on
+                error = f"{type(exc).__name__}: {exc}"
+                tb = traceback.format_exc(limit=4)
+                res.stats["traceback"] = tb[-1500:]
+            self.fits += self.ctx.n_fits - fits0
         if gcomm.Get_size() > 1:              # a group fails together
             errors = gcomm.allgather(error)
             error = next((e for e in errors if e), "")
@@ -254,7 +271,8 @@ def run_campaign(cfg: CampaignConfig, out, comm, *, resume: bool = False,
     Returns
     -------
     dict (identical on every rank): tasks, done, failed, ran_now, wall_s, imbalance,
-    efficiency, busy_s per rank, fits computed/reused, out.
+    efficiency, busy_s per rank, fits computed, task processes that died
+    (``task_crashes``) and were started (``task_processes``), out.
     """
     import resource
 
@@ -274,6 +292,11 @@ def run_campaign(cfg: CampaignConfig, out, comm, *, resume: bool = False,
     grains = stages.grain_list(cfg, comm)
     all_tasks = build_tasks(cfg, grains)
     tasks = shard_tasks(all_tasks, *shard) if shard[1] > 1 else all_tasks
+    worker = None                        # started on a rank's first one-rank task
+    if cfg.schedule.isolation == "process":
+        from .worker import TaskWorker
+
+        worker = TaskWorker(cfg, grains, stage_fn)
     exists = comm.bcast(out.exists() if comm.Get_rank() == 0 else None, root=0)
     resumed = bool(resume and exists)
     if resumed:
@@ -295,7 +318,7 @@ def run_campaign(cfg: CampaignConfig, out, comm, *, resume: bool = False,
         pending = [t for r, t in enumerate(tasks) if todo[r]]
         already = int(len(tasks) - len(pending))
         failed_before = int(np.sum(done & (status == STATUS_FAILED) & ~todo))
-        runner = _Runner(cfg, store, ctx, stage_fn, comm, row_of, attempts)
+        runner = _Runner(cfg, store, ctx, stage_fn, comm, row_of, attempts, worker)
         coord_kw = dict(total=len(tasks), already=already, failed_before=failed_before,
                         stream=progress if comm.Get_rank() == 0 else None,
                         every_s=cfg.schedule.progress_every_s, label=cfg.name)
@@ -311,7 +334,9 @@ def run_campaign(cfg: CampaignConfig, out, comm, *, resume: bool = False,
         ru = resource.getrusage(resource.RUSAGE_SELF)
         cpu = comm.allgather(ru.ru_utime + ru.ru_stime - cpu0)
         ran = comm.allreduce(runner.ran)
-        fits = comm.allreduce(ctx.n_fits)
+        fits = comm.allreduce(runner.fits)
+        crashes = comm.allreduce(worker.crashes if worker else 0)
+        started = comm.allreduce(worker.started if worker else 0)
         store.f.flush()                       # collective: every rank's rows visible
         comm.Barrier()
         weibull_ok = False
@@ -335,13 +360,16 @@ def run_campaign(cfg: CampaignConfig, out, comm, *, resume: bool = False,
             "cpu_s": [round(c, 3) for c in cpu],
             "imbalance": round(max(busy) / mean_busy - 1.0, 4) if mean_busy > 0 else 0.0,
             "efficiency": round(sum(busy) / (len(busy) * wall), 4) if wall > 0 else 0.0,
-            "fits_computed": int(fits), "weibull": weibull_ok,
+            "fits_computed": int(fits), "task_crashes": int(crashes),
+            "task_processes": int(started), "weibull": weibull_ok,
             "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         }
         summary = comm.bcast(summary, root=0)
         if comm.Get_rank() == 0:
             store.append_run(summary)
     finally:
+        if worker is not None:
+            worker.close()
         store.close()
     if comm.Get_rank() == 0:
         from .store import write_xdmf

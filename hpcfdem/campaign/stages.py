@@ -14,8 +14,14 @@ The ``synthetic`` stage replaces both by closed forms on tri-axial ellipsoids (e
 geodesic ellipsoid surfaces, exact triangulation indices, a Hertz load curve
 F = (√2/3)·E*·R^½·D^{3/2}): it exercises the driver and the store on any machine, in
 milliseconds, with known answers. ``cfg.synthetic.delay_s`` stretches each task (for
-the kill-and-resume test) and ``cfg.synthetic.broken`` corrupts named grains so that
-their tasks fail validation.
+the kill-and-resume test), ``cfg.synthetic.broken`` corrupts named grains so that
+their tasks fail validation, ``cfg.synthetic.crash`` makes their tasks kill their own
+process (the crash-isolation test) and ``cfg.synthetic.abort`` stops their crush
+halfway with an error (a failed task keeps its partial curve).
+
+Every task stores the same rows whichever rank runs it, and whether or not its SH fit
+was already in that rank's cache: the fit cache holds the fit's statistics and its
+error against nmax with the model, so a task that reuses a fit stores them too.
 
 Public
 ------
@@ -102,8 +108,12 @@ def grain_list(cfg: CampaignConfig, comm) -> list[tuple[str, str]]:
 class StageContext:
     """What the tasks of one rank share: the grain surfaces and the SH fit cache.
 
-    ``fits[(grain_index, variant)]`` holds the SH model once fitted on this rank; the
-    driver's scheduler hands tasks of the same key to the same rank.
+    ``fits[(grain_index, variant)]`` holds (SH model, fit statistics, error against
+    nmax) once fitted on this rank (or in its task process); the driver's scheduler
+    hands tasks of the same key to the same rank. ``checkpoint(res, stage)`` is called
+    with a task's rows so far before its mesh and its crush stage: a no-op in the rank,
+    a message to the rank in a task process (:mod:`hpcfdem.campaign.worker`), so that a
+    task whose process dies there keeps what it had computed.
     """
 
     def __init__(self, cfg: CampaignConfig, grains: list[tuple[str, str]]):
@@ -114,6 +124,7 @@ class StageContext:
         self._surfaces: dict[str, list[Surface]] = {}
         self._stars: dict[int, tuple[int, float]] = {}
         self._scene = None
+        self.checkpoint = _no_checkpoint
 
     def star(self, gi: int, test) -> tuple[int, float]:
         """(1/0 star-shaped about the centroid, multi-hit ray fraction) of grain ``gi``."""
@@ -151,6 +162,10 @@ class StageContext:
         if self._scene is None:
             self._scene = _load_scene(self.cfg)
         return self._scene
+
+
+def _no_checkpoint(res: TaskResult, stage: str) -> None:
+    """The checkpoint of a task run in its rank: nothing to send."""
 
 
 def surface_quality(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -255,6 +270,9 @@ def _synthetic_task(task: Task, ctx: StageContext, res: TaskResult) -> TaskResul
     res.star_shaped = 1
     res.fit = {"volume_error": float(res.indices["volume_m3"] / orig.volume - 1.0)}
     res.timings["shape_s"] = time.perf_counter() - t0
+    ctx.checkpoint(res, "crush")
+    if orig.name in ctx.cfg.synthetic.crash:
+        _crash(ctx.cfg.synthetic.crash_signal)
     t1 = time.perf_counter()
     # Hertz curve of the equivalent sphere, computed in chunks with the configured delay
     n = 2000
@@ -266,13 +284,32 @@ def _synthetic_task(task: Task, ctx: StageContext, res: TaskResult) -> TaskResul
         force[sl] = hertz_force(disp[sl], 0.5 * res.indices["d_eq_m"])
         if ctx.cfg.synthetic.delay_s > 0:
             time.sleep(ctx.cfg.synthetic.delay_s / chunks)
+    aborted = orig.name in ctx.cfg.synthetic.abort
+    if aborted:                                  # the alarm stops it halfway
+        disp, force = disp[: n // 2], force[: n // 2]
     res.disp, res.force = disp, force
     k = int(np.argmax(force))
     size = 2 * axes[2]
-    res.crush = {"peak_force_N": force[k], "disp_at_peak_m": disp[k], "steps": n,
+    res.crush = {"peak_force_N": force[k], "disp_at_peak_m": disp[k], "steps": len(disp),
                  "n_fragments": 1, "size_m": size, "strength_Pa": force[k] / size**2}
     res.timings["crush_s"] = time.perf_counter() - t1
+    if aborted:
+        reason = f"synthetic alarm at {disp[-1]:.3e} m (synthetic.abort)"
+        res.stats["crush"] = {"status": "aborted", "reason": reason}
+        raise SimulationError(f"crush aborted: {reason}")
     return res
+
+
+def _crash(name: str) -> None:
+    """End this process with signal ``name``; SIGSEGV by a real null-pointer read."""
+    import os
+    import signal
+
+    if name == "SIGSEGV":
+        import ctypes
+
+        ctypes.string_at(0)                      # reads address 0: the kernel's SIGSEGV
+    os.kill(os.getpid(), signal.Signals[name])
 
 
 def _fit_or_reuse(task: Task, ctx: StageContext, surface: Surface):
@@ -281,14 +318,16 @@ def _fit_or_reuse(task: Task, ctx: StageContext, surface: Surface):
     Spherical: :func:`hpcfdem.shapes.sh_fit.fit_spherical` (centre = mean of the
     vertices; a non-star grain is fitted anyway and flagged). Cartesian: the bijective
     parameterisation :func:`hpcfdem.shapes.parameterise.parameterise`, then
-    :func:`hpcfdem.shapes.sh_fit.fit_cartesian`. Returns (model, fit stats, reused).
+    :func:`hpcfdem.shapes.sh_fit.fit_cartesian`. Returns (model, fit stats, error
+    against nmax (nmax+1,), reused); the error curve is cached with the model, so every
+    task of the key stores it, fitted here or reused.
     """
     import warnings
 
     key = (task.grain_index, task.variant)
     if key in ctx.fits:
-        model, stats = ctx.fits[key]
-        return model, stats, True
+        model, stats, curve = ctx.fits[key]
+        return model, stats, curve, True
     from ..shapes.sh_fit import StarShapeWarning, fit_cartesian, fit_spherical
 
     stats: dict = {}
@@ -308,9 +347,10 @@ def _fit_or_reuse(task: Task, ctx: StageContext, surface: Surface):
         model = fit_cartesian(surface, task.nmax, pmap.points)
     for k in ("fit_time_s", "condition_number", "residual_rms_m", "residual_max_m"):
         stats[k] = float(model.stats.get(k, np.nan))
-    ctx.fits[key] = (model, stats)
+    curve = _error_vs_nmax(surface, model)
+    ctx.fits[key] = (model, stats, curve)
     ctx.n_fits += 1
-    return model, stats, False
+    return model, stats, curve, False
 
 
 def _errors(orig: Surface, surf: Surface) -> dict:
@@ -352,10 +392,9 @@ def _shape_stage(task: Task, ctx: StageContext, res: TaskResult) -> Surface:
     res.star_shaped = star
     res.stats["multi_hit_fraction"] = frac
     res.stats["nonstar_spherical"] = bool(star == 0 and task.variant == "spherical")
-    model, fstats, reused = _fit_or_reuse(task, ctx, orig)
+    model, fstats, curve, reused = _fit_or_reuse(task, ctx, orig)
     res.fit_reused = reused
-    if not reused:
-        res.nmax_rms_dist = _error_vs_nmax(orig, model)
+    res.nmax_rms_dist = curve.copy()
     t1 = time.perf_counter()
     surf = evaluate_on_geodesic(model, level_k(task.level), name=orig.name)
     res.fit = dict(fstats, eval_time_s=time.perf_counter() - t1)
@@ -421,7 +460,8 @@ def _crush_stage(task: Task, ctx: StageContext, mesh, res: TaskResult, comm) -> 
     res.mesh["n_interfaces"] = int(summ.get("interfaces", 0))
     res.stats["crush"] = {k: summ[k] for k in ("dt_constraint", "failed_interfaces",
                                                 "contact_on_step", "s_per_step", "status",
-                                                "max_platen_penetration_m") if k in summ}
+                                                "reason", "max_platen_penetration_m")
+                          if k in summ}
     res.timings["crush_s"] = time.perf_counter() - t0
     if summ["status"] != "ok":  # the task fails with the reason, keeping its partial curve
         raise SimulationError(f"crush {summ['status']}: {summ['reason']}")
@@ -447,6 +487,7 @@ def run_task(task: Task, ctx: StageContext, comm, res: TaskResult) -> TaskResult
     if leader:
         try:
             surf = _shape_stage(task, ctx, res)
+            ctx.checkpoint(res, "mesh")
             mesh = _mesh_stage(surf, res)
         except Exception as exc:
             if not group:
@@ -459,5 +500,7 @@ def run_task(task: Task, ctx: StageContext, comm, res: TaskResult) -> TaskResult
         if failed:
             return res
     if ctx.cfg.stage == "full" and ctx.cfg.crush.enabled:
+        if leader:
+            ctx.checkpoint(res, "crush")
         _crush_stage(task, ctx, mesh, res, comm)
     return res

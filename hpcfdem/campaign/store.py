@@ -20,9 +20,13 @@ L levels, K shape indices; every per-task dataset has the task row first)::
                  star_shaped (G,) i1 (-1 unknown)   multi_hit_fraction (G,) f8
     /shapes      indices (T, K) f8, attr columns   fit (T, F) f8, attr columns
                  star_shaped (T,) i1   stats_json (T,) S4096 (JSON: valid and defects
-                               of the SH surface, multi-hit fraction, traceback, ...)
+                               of the SH surface, multi-hit fraction, crush status and
+                               reason, crash {signal, exit_code, stage} of a task whose
+                               process died, traceback, ...; always valid JSON: the
+                               traceback, then long texts, are cut to fit)
                  nmax_rms_dist (T, nmax+1) f8  error of the fit truncated to degree n,
-                               evaluated at 1280 triangles (rows whose task did the fit)
+                               evaluated at 1280 triangles (every task with a fit, whether
+                               its rank fitted or reused it)
     /meshes      n_vertices, n_faces (T,) i4   vertices (T, Vmax, 3) f8  faces (T, Fmax, 3) i4
                  n_tets, n_nodes, n_interfaces (T,) i8   tet_quality (T, Q) f8, attr columns
                  area_pdf, height_pdf (T, B) f8 (attrs bins), valence_hist (T, 16) i8
@@ -353,7 +357,7 @@ class CampaignStore:
         f["shapes/star_shaped"][row] = int(res.star_shaped)
         if res.nmax_rms_dist is not None:
             f["shapes/nmax_rms_dist"][row] = res.nmax_rms_dist
-        f["shapes/stats_json"][row] = _enc(json.dumps(res.stats, default=_json_default), 4096)
+        f["shapes/stats_json"][row] = stats_text(res.stats, 4096)
         if res.vertices is not None and res.faces is not None:
             nv, nf = len(res.vertices), len(res.faces)
             if nv > self.vmax or nf > self.fmax:
@@ -506,6 +510,36 @@ def weibull_tables(f) -> dict[str, np.ndarray]:
                     out["index_scale"][i, j, k] = w.scale
                     out["index_r2"][i, j, k] = w.r2
     return out
+
+
+def stats_text(stats: dict, limit: int) -> bytes:
+    """``stats`` as JSON of at most ``limit`` UTF-8 bytes that still parses.
+
+    A row holds ``limit`` bytes; cutting the text itself would leave JSON no reader can
+    parse (and so lose the whole row's statistics). The traceback is shortened first,
+    then every long text value, keeping their ends (where a traceback or reason says
+    most), then the longest entries are dropped and named in ``"cut"``.
+    """
+    text = json.dumps(stats, default=_json_default).encode()
+    if len(text) <= limit:
+        return text
+    st = json.loads(text)
+    for keep in (600, 200):
+        if isinstance(st.get("traceback"), str):
+            st["traceback"] = st["traceback"][-keep:]
+        for k, v in st.items():
+            if isinstance(v, str) and len(v) > keep:
+                st[k] = "…" + v[-keep:]
+        text = json.dumps(st).encode()
+        if len(text) <= limit:
+            return text
+    cut = []
+    while len(text) > limit and st:
+        k = max(st, key=lambda key: len(json.dumps(st[key])))
+        st.pop(k)
+        cut.append(k)
+        text = json.dumps({**st, "cut": cut}).encode()
+    return text[:limit]
 
 
 def _json_default(o):

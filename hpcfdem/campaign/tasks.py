@@ -165,6 +165,15 @@ class ScheduleConfig:
     threads_per_rank: BLAS and numba threads of each rank (0 = leave as they are); one
                       rank per core wants 1 (a multi-threaded SVD fit on a busy core
                       measured 20-200x slower than single-threaded here)
+    isolation       : ``process`` (each rank runs its one-rank tasks in a child process
+                      that it restarts after a crash: a segfault or an out-of-memory kill
+                      fails that task, not the campaign; :mod:`hpcfdem.campaign.worker`)
+                      or ``none`` (in the rank itself: a stage function that cannot be
+                      pickled, or a debugger). Group tasks always run in the ranks (their
+                      crush communicates over MPI)
+    task_timeout_s  : with ``process``, a task still running after this many seconds
+                      has its process killed and is recorded as failed (0 = no limit;
+                      a native library caught in an endless loop costs one task)
     """
 
     policy: Literal["dynamic", "static"] = "dynamic"
@@ -172,12 +181,16 @@ class ScheduleConfig:
     group_min_level: int = 0
     progress_every_s: float = 5.0
     threads_per_rank: int = 1
+    isolation: Literal["process", "none"] = "process"
+    task_timeout_s: float = 0.0
 
     def __post_init__(self):
         if self.group_ranks < 1:
             raise ValueError("schedule.group_ranks must be >= 1")
         if self.threads_per_rank < 0:
             raise ValueError("schedule.threads_per_rank must be >= 0")
+        if not self.task_timeout_s >= 0:
+            raise ValueError("schedule.task_timeout_s must be >= 0 (0: no limit)")
 
 
 @dataclass(frozen=True)
@@ -187,10 +200,26 @@ class SyntheticConfig:
     delay_s : extra wall time per task [s], spread over the curve computation so that a
               task is killable mid-run in the kill-and-resume test
     broken  : grain names whose surface is corrupted (NaN vertex) so their tasks fail
+    crash   : grain names whose tasks end their own process after the shape stage, as a
+              native library would: ``crash_signal`` SIGSEGV reads address 0 through
+              ctypes (a real segmentation fault), any other signal is sent with os.kill
+              (SIGKILL stands for the out-of-memory killer)
+    abort   : grain names whose crush stops at half the travel with a SimulationError,
+              keeping the curve so far (as an FDEM crush stopped by its energy alarm)
     """
 
     delay_s: float = 0.0
     broken: tuple[str, ...] = ()
+    crash: tuple[str, ...] = ()
+    crash_signal: str = "SIGSEGV"
+    abort: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        import signal
+
+        if self.crash_signal not in signal.Signals.__members__:
+            raise ValueError(f"synthetic.crash_signal = {self.crash_signal!r}: expected a "
+                             "signal name such as SIGSEGV or SIGKILL")
 
 
 @dataclass(frozen=True)

@@ -1,10 +1,12 @@
-"""``hpcfdem campaign``: run a campaign over MPI, or merge SLURM shard files.
+"""``hpcfdem campaign``: run a campaign over MPI, merge SLURM shard files, compare files.
 
     mpiexec -n N hpcfdem campaign JOB.toml --out FILE.h5 [--resume] [--shard i/n]
     hpcfdem campaign merge SHARD.h5... --out FILE.h5 [--virtual]
+    hpcfdem campaign compare A.h5 B.h5     (exit 1 when a dataset differs)
 
-Only argument parsing lives here; the work is in :mod:`hpcfdem.campaign.driver` and
-:mod:`hpcfdem.campaign.merge` (imported when the command runs).
+Only argument parsing lives here; the work is in :mod:`hpcfdem.campaign.driver`,
+:mod:`hpcfdem.campaign.merge` and :mod:`hpcfdem.campaign.compare` (imported when the
+command runs).
 """
 
 from __future__ import annotations
@@ -16,6 +18,10 @@ import sys
 def _run(args) -> int:
     from ..errors import ConfigError
 
+    if args.job == "compare":
+        return _compare(args.shards)
+    if not args.out:
+        raise ConfigError(f"campaign {args.job}: give the output file with --out FILE.h5")
     if args.job == "merge":
         from ..campaign.merge import merge_shards
 
@@ -42,17 +48,38 @@ def _run(args) -> int:
     return 0
 
 
+def _compare(files: list[str]) -> int:
+    """Print one line per dataset (equal / differs and how), then a JSON summary."""
+    from ..campaign.compare import compare_campaigns
+    from ..campaign.store import read_campaign
+    from ..errors import ConfigError
+
+    if len(files) != 2:
+        raise ConfigError("campaign compare: give exactly two campaign files, "
+                          "e.g. `hpcfdem campaign compare a.h5 b.h5`")
+    rows = compare_campaigns(read_campaign(files[0]), read_campaign(files[1]))
+    width = max(len(name) for name, _, _ in rows)
+    for name, ok, why in rows:
+        print(f"{name:<{width}}  {'equal ' if ok else 'DIFFERS'}  {why}")
+    differ = [name for name, ok, _ in rows if not ok]
+    print(json.dumps({"datasets": len(rows), "equal": len(rows) - len(differ),
+                      "differ": differ}))
+    return 1 if differ else 0
+
+
 def register(sub, help_: str) -> None:
     """Add ``hpcfdem campaign`` to the CLI."""
     p = sub.add_parser(
         "campaign",
         help=help_,
         description="Run JOB.toml over the MPI ranks of this job into one parallel HDF5 "
-        "file, or `hpcfdem campaign merge SHARD.h5... --out FILE.h5`.",
+        "file, or `hpcfdem campaign merge SHARD.h5... --out FILE.h5`, or "
+        "`hpcfdem campaign compare A.h5 B.h5` (every dataset but timings and placement).",
     )
-    p.add_argument("job", help="campaign TOML file (or the word `merge`)")
-    p.add_argument("shards", nargs="*", help="with `merge`: the shard files")
-    p.add_argument("--out", required=True, help="output HDF5 file")
+    p.add_argument("job", help="campaign TOML file (or the word `merge` or `compare`)")
+    p.add_argument("shards", nargs="*", help="with `merge`: the shard files; with "
+                   "`compare`: the two campaign files")
+    p.add_argument("--out", help="output HDF5 file (run and merge)")
     p.add_argument("--resume", action="store_true",
                    help="continue an existing file, skipping finished tasks")
     p.add_argument("--retry-failed", action="store_true",

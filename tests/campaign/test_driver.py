@@ -9,6 +9,7 @@ from hpcfdem.campaign.driver import Coordinator, run_campaign, static_assignment
 from hpcfdem.campaign.stages import hertz_force, run_task, synthetic_ellipsoid
 from hpcfdem.campaign.store import CRUSH_COLUMNS, STATUS_FAILED, STATUS_OK, read_campaign
 from hpcfdem.campaign.tasks import build_tasks, campaign_from_dict, shape_key
+from hpcfdem.errors import ConfigError
 
 
 @pytest.fixture
@@ -137,7 +138,10 @@ def test_a_stage_exception_is_recorded_with_partial_rows(tmp_path, comm):
             raise RuntimeError("unstable run (energy alarm)")
         return res
 
-    cfg = _cfg(synthetic={})
+    with pytest.raises(ConfigError, match="cannot be sent to a task process"):
+        run_campaign(_cfg(synthetic={}), tmp_path / "p.h5", comm, stage_fn=flaky,
+                     progress=None)
+    cfg = _cfg(synthetic={}, schedule={"isolation": "none"})   # a local function: in the rank
     s = run_campaign(cfg, tmp_path / "c.h5", comm, stage_fn=flaky, progress=None)
     assert s["failed"] == 4
     d = read_campaign(tmp_path / "c.h5")

@@ -34,6 +34,7 @@ def test_self_intersecting_surface_fails_its_task_and_is_not_meshed(tmp_path, mo
         "grains": [{"dataset": "ellipsoids", "count": 1}],
         "shape": {"levels": [80], "nmax": 6, "variants": ["spherical"]},
         "store": {"curve_points": 11, "raw_points": 1000},
+        "schedule": {"isolation": "none"},     # the monkeypatches live in this process
     })
     s = run_campaign(cfg, tmp_path / "c.h5", MPI.COMM_SELF, progress=None)
     d = read_campaign(tmp_path / "c.h5")

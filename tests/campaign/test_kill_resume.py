@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hpcfdem.campaign.compare import compare_campaigns
+
 ROOT = Path(__file__).resolve().parents[2]
-TIMING = {"meta/rank", "meta/t_start_unix", "meta/wall_s", "meta/shape_s", "meta/mesh_s",
-          "meta/crush_s", "meta/fit_reused", "meta/runs", "meta/attempt"}  # attempt: below
 JOB = """name = "kill"
 stage = "synthetic"
 grains = [{dataset = "ellipsoids", count = 6}]
@@ -136,11 +136,5 @@ def test_kill_and_resume_equals_uninterrupted(tmp_path, reference, how):
     runs = d["attrs"]["runs"]
     assert len(runs) == 1 and runs[0]["resumed"] and runs[0]["skipped"] == done.sum()
     assert runs[0]["ran_now"] == N_TASKS - done.sum()
-    for k in reference:
-        if k == "attrs" or "@" in k or k in TIMING:
-            continue
-        x, y = reference[k], d[k]
-        if x.dtype.kind == "f":
-            np.testing.assert_array_equal(x, y, err_msg=k)
-        else:
-            assert np.array_equal(x, y), k
+    # every dataset but timings and placement (attempt is checked above)
+    assert [(k, why) for k, ok, why in compare_campaigns(reference, d) if not ok] == []

@@ -5,8 +5,6 @@ import pytest
 
 pytestmark = pytest.mark.mpi
 
-TIMING = {"meta/rank", "meta/t_start_unix", "meta/wall_s", "meta/shape_s", "meta/mesh_s",
-          "meta/crush_s", "meta/fit_reused", "meta/runs"}
 
 
 def _cfg(**kw):
@@ -22,14 +20,10 @@ def _cfg(**kw):
 
 
 def _same_results(a: dict, b: dict) -> None:
-    for k in a:
-        if k == "attrs" or "@" in k or k in TIMING or k.startswith("meshes/tet_quality"):
-            continue
-        x, y = a[k], b[k]
-        if x.dtype.kind == "f":
-            np.testing.assert_array_equal(x, y, err_msg=k)
-        else:
-            assert np.array_equal(x, y), k
+    """Every dataset equal but timings and placement (hpcfdem.campaign.compare)."""
+    from hpcfdem.campaign.compare import compare_campaigns
+
+    assert [(k, why) for k, ok, why in compare_campaigns(a, b) if not ok] == []
 
 
 def _run_pair(comm, shared_tmp, cfg, name):
@@ -77,23 +71,31 @@ def test_group_phase_runs_big_tasks_on_a_sub_communicator(comm, shared_tmp):
     _same_results(d1, d2)
 
 
+def test_a_crashing_task_fails_alone_on_two_ranks(comm, shared_tmp):
+    """A task that segfaults its process is recorded with the signal on either rank; the
+    other tasks finish and the file equals the 1-rank file (crashes included)."""
+    import json
+
+    cfg = _cfg(synthetic={"crash": ["ell-001"], "broken": ["ell-003"]})
+    two, _, d1, d2 = _run_pair(comm, shared_tmp, cfg, "crash")
+    crashed = d2["meta/grain"] == "ell-001"
+    assert two["done"] == 30 and two["failed"] == 12 and two["task_crashes"] == 6
+    assert all("killed by signal 11 (SIGSEGV)" in e for e in d2["meta/error"][crashed])
+    assert all(json.loads(t)["crash"]["signal"] == "SIGSEGV"
+               for t in d2["shapes/stats_json"][crashed])
+    ok = ~crashed & (d2["meta/grain"] != "ell-003")
+    assert (d2["meta/status"][ok] == 1).all()
+    _same_results(d1, d2)
+
+
 @pytest.mark.slow
 def test_real_stages_two_ranks_equal_one_rank(comm, shared_tmp):
     """Shape stage + gmsh tets + a short FDEM crush: 2 ranks give the rows of 1 rank."""
-    from hpcfdem.campaign.store import CRUSH_COLUMNS, FIT_COLUMNS
-
     cfg = _cfg(stage="full", grains=[{"dataset": "ellipsoids", "count": 2}],
                shape={"levels": [80], "nmax": 6}, crush={"max_displacement_m": 4e-7},
                synthetic={})
     two, _, d1, d2 = _run_pair(comm, shared_tmp, cfg, "real")
     assert two["failed"] == 0 and two["done"] == 4, d2["meta/error"]
-    timing_cols = {"crush/summary": [CRUSH_COLUMNS.index("wall_s")],
-                   "shapes/fit": [FIT_COLUMNS.index(c) for c in
-                                  ("fit_time_s", "param_time_s", "eval_time_s")]}
-    for d in (d1, d2):
-        for k, cols in timing_cols.items():
-            d[k] = np.delete(d[k], cols, axis=1)
-        d.pop("shapes/stats_json")             # holds timings too
     _same_results(d1, d2)
     assert np.isfinite(d2["crush/force"]).all() and (d2["meshes/n_tets"] > 0).all()
 
