@@ -38,6 +38,7 @@ crash_message(returncode, stage)     the error text of a task whose process died
 from __future__ import annotations
 
 import os
+import pickle
 import signal
 import socket
 import subprocess
@@ -145,7 +146,14 @@ def _child_main(fd: int) -> None:
         except Exception as exc:  # recorded by the rank, the child goes on
             error = f"{type(exc).__name__}: {exc}"
             res.stats["traceback"] = traceback.format_exc(limit=4)[-1500:]
-        conn.send(("done", res, error, ctx.n_fits - fits0))
+        try:
+            conn.send(("done", res, error, ctx.n_fits - fits0))
+        except (pickle.PicklingError, TypeError, AttributeError) as exc:
+            # a stage put something unpicklable in its rows: the task fails, not the child
+            conn.send(("done", TaskResult(stats={"stage": res.stats.get("stage", "")}),
+                       f"{error + '; ' if error else ''}{type(exc).__name__}: the "
+                       f"task's rows could not be sent to the rank ({exc})",
+                       ctx.n_fits - fits0))
 
 
 def _child_env() -> dict:
@@ -172,8 +180,6 @@ class TaskWorker:
     """
 
     def __init__(self, cfg, grains, stage_fn):
-        import pickle
-
         from ..errors import ConfigError
 
         try:
@@ -248,10 +254,11 @@ class TaskWorker:
 
     def _drop(self) -> int | None:
         """Close the socket, reap the child (killed if still alive); its return code."""
-        try:
-            self.conn.close()
-        except OSError:
-            pass
+        if self.conn is not None:
+            try:
+                self.conn.close()
+            except OSError:
+                pass
         code = None
         if self.proc is not None:
             try:
