@@ -127,3 +127,27 @@ def test_stats_text_is_valid_json_within_its_row():
     back = json.loads(text)
     assert len(text) <= 4096 and back["valid"] is False
     assert back["traceback"].endswith("x" * 100) and len(back["traceback"]) <= 600
+
+
+def test_a_real_crush_stopped_by_its_alarm_keeps_its_rows_in_the_file(tmp_path, comm):
+    """The FDEM crush (in the task process) stopped by an energy tolerance it cannot
+    meet: its partial curve, summary, shape and mesh rows and the reason are stored."""
+    from hpcfdem.campaign.driver import run_campaign
+
+    cfg = campaign_from_dict({
+        "name": "alarm", "stage": "full", "grains": [{"dataset": "ellipsoids", "count": 1}],
+        "shape": {"levels": [80], "nmax": 6, "variants": ["spherical"]},
+        "crush": {"max_displacement_m": 2e-6,          # 1000 steps at 2 nm per step
+                  "overrides": ["output.energy_tolerance=1e-9",
+                                "output.energy_floor_fraction=1e-12"]},
+        "store": {"curve_points": 21, "raw_points": 1000}})
+    s = run_campaign(cfg, tmp_path / "c.h5", comm, progress=None)
+    d = read_campaign(tmp_path / "c.h5")
+    assert s["failed"] == 1 and d["meta/status"][0] == STATUS_FAILED
+    assert d["meta/error"][0].startswith("SimulationError: crush aborted: step ")
+    crush = json.loads(d["shapes/stats_json"][0])["crush"]
+    assert crush["status"] == "aborted" and "energy_tolerance" in crush["reason"]
+    assert 1 <= d["crush/raw_len"][0] < 1000
+    assert np.isfinite(d["crush/force"][0, 0]) and np.isnan(d["crush/force"][0, -1])
+    assert np.isfinite(d["crush/summary"][0]).all()
+    assert d["meshes/n_tets"][0] > 0 and np.isfinite(d["shapes/indices"][0]).all()
