@@ -37,7 +37,8 @@ so a task that crashes its process is never run again by a plain resume.
 Imbalance of a run: busy time per rank b_r (sum of its task wall times),
 imbalance = max(b) / mean(b) − 1, efficiency = Σ b / (ranks · wall); both are stored
 in the run record (``/meta/runs``) with the scheduling policy and the CPU time of each
-rank (cpu_s / busy_s well below 1 means the cores were shared with other work).
+rank, its task processes included (cpu_s / busy_s well below 1 means the cores were
+shared with other work).
 
 Public
 ------
@@ -274,14 +275,11 @@ def run_campaign(cfg: CampaignConfig, out, comm, *, resume: bool = False,
     efficiency, busy_s per rank, fits computed, task processes that died
     (``task_crashes``) and were started (``task_processes``), out.
     """
-    import resource
-
     from . import stages
     from .store import STATUS_FAILED, create_store, open_store, weibull_tables
 
     check_comm(comm)
-    ru = resource.getrusage(resource.RUSAGE_SELF)
-    cpu0 = ru.ru_utime + ru.ru_stime
+    cpu0 = _cpu_s()
     if cfg.schedule.threads_per_rank > 0:
         import numpy  # noqa: F401  (load BLAS so that its thread count can be set)
 
@@ -331,8 +329,7 @@ def run_campaign(cfg: CampaignConfig, out, comm, *, resume: bool = False,
         _phase(runner, small, comm, 1, cfg.schedule.policy, coord_kw)
         wall = time.perf_counter() - t_wall
         busy = comm.allgather(runner.busy)
-        ru = resource.getrusage(resource.RUSAGE_SELF)
-        cpu = comm.allgather(ru.ru_utime + ru.ru_stime - cpu0)
+        cpu = comm.allgather(_cpu_s() - cpu0 + (worker.live_cpu_s if worker else 0.0))
         ran = comm.allreduce(runner.ran)
         fits = comm.allreduce(runner.fits)
         crashes = comm.allreduce(worker.crashes if worker else 0)
@@ -380,6 +377,14 @@ def run_campaign(cfg: CampaignConfig, out, comm, *, resume: bool = False,
             print(f"{cfg.name}: XDMF not written: {exc}", file=sys.stderr)
     comm.Barrier()
     return summary
+
+
+def _cpu_s() -> float:
+    """CPU time [s] of this process and of its reaped children (task processes)."""
+    import resource
+
+    return sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF),
+                                                 resource.getrusage(resource.RUSAGE_CHILDREN)))
 
 
 def limit_threads(n: int) -> dict:

@@ -11,7 +11,8 @@ a new child and goes on.
     start: (cfg, grains, stage_fn) ──────► StageContext(cfg, grains)
     send task ───────────────────────────► stage_fn(task, ctx, SerialComm(), res)
               ◄─── ("checkpoint", stage, res)   before the mesh and the crush stage
-              ◄─── ("done", res, error, fits)   the task's rows, its error ('' if ok)
+              ◄─── ("done", res, error, fits, cpu)   the task's rows, its error ('' if
+                                                  ok), its SH fits, the child's CPU [s]
     EOF on the socket → the child died: its exit status gives the signal → failed row,
     a new child for the next task
 
@@ -43,6 +44,7 @@ import signal
 import socket
 import subprocess
 import sys
+import time
 import traceback
 from pathlib import Path
 
@@ -147,13 +149,13 @@ def _child_main(fd: int) -> None:
             error = f"{type(exc).__name__}: {exc}"
             res.stats["traceback"] = traceback.format_exc(limit=4)[-1500:]
         try:
-            conn.send(("done", res, error, ctx.n_fits - fits0))
+            conn.send(("done", res, error, ctx.n_fits - fits0, time.process_time()))
         except (pickle.PicklingError, TypeError, AttributeError) as exc:
             # a stage put something unpicklable in its rows: the task fails, not the child
             conn.send(("done", TaskResult(stats={"stage": res.stats.get("stage", "")}),
                        f"{error + '; ' if error else ''}{type(exc).__name__}: the "
                        f"task's rows could not be sent to the rank ({exc})",
-                       ctx.n_fits - fits0))
+                       ctx.n_fits - fits0, time.process_time()))
 
 
 def _child_env() -> dict:
@@ -176,7 +178,8 @@ class TaskWorker:
     ``run(task)`` returns ``(res, error, fits)``: the task's TaskResult (what it had
     sent by its last checkpoint when its process died), its error text ('' if ok) and
     the SH fits it computed. ``crashes`` counts the children that died, ``started``
-    the children started.
+    the children started, ``live_cpu_s`` is the CPU time [s] of the running child as of
+    its last task (a reaped child's CPU time is in ``RUSAGE_CHILDREN`` of the rank).
     """
 
     def __init__(self, cfg, grains, stage_fn):
@@ -194,6 +197,7 @@ class TaskWorker:
         self.conn = None
         self.crashes = 0
         self.started = 0
+        self.live_cpu_s = 0.0
 
     def _start(self) -> None:
         from multiprocessing.connection import Connection
@@ -215,8 +219,6 @@ class TaskWorker:
         seconds has its child killed (SIGKILL) and is recorded as timed out: a native
         library caught in an endless loop costs that task only.
         """
-        import time
-
         from .store import TaskResult
 
         res, stage = TaskResult(), "shape"
@@ -237,6 +239,7 @@ class TaskWorker:
                 if msg[0] == "checkpoint":
                     stage, res = msg[1], msg[2]
                     continue
+                self.live_cpu_s = msg[4]
                 return msg[1], msg[2], msg[3]
         except (EOFError, OSError):
             pass
@@ -267,6 +270,7 @@ class TaskWorker:
                 self.proc.kill()
                 code = self.proc.wait()
         self.proc = self.conn = None
+        self.live_cpu_s = 0.0              # reaped: its CPU time is in RUSAGE_CHILDREN now
         return code
 
     def close(self) -> None:
