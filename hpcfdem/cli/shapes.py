@@ -154,7 +154,7 @@ def run_convergence(args) -> int:
     if comm is not None:
         groups = comm.bcast(groups, root=0)
     t_load = time.perf_counter() - t0
-    from .warn import collected_warnings
+    from ..shapes.warn import collected_warnings
 
     with collected_warnings() as caught:
         records = run_study(groups, variants, nmaxs, args.level, comm)

@@ -75,3 +75,21 @@ def test_cli_indices_missing_file(tmp_path, capsys):
 
     assert main(["shapes", "indices", str(tmp_path / "nope.stl")]) == 2
     assert "nope.stl" in capsys.readouterr().err
+
+
+def test_cli_convergence_runs_and_prints_the_table(monkeypatch, tmp_path, capsys):
+    """`hpcfdem shapes convergence` on a 2-grain lbs82 built small in a temporary cache."""
+    from hpcfdem.cli import main
+    from hpcfdem.shapes import datasets as ds
+
+    monkeypatch.setenv("HPCFDEM_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setitem(ds.LBS82_PARAMS, "count", 2)
+    monkeypatch.setitem(ds.LBS82_PARAMS, "voxels_across", 60)
+    rc = main(["shapes", "convergence", "--dataset", "lbs82", "--variants", "spherical",
+               "--nmax", "2,4", "--level", "2", "--limit", "1", "--out",
+               str(tmp_path / "conv"), "--json"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    table = json.loads(out[out.index("{"):])
+    assert table
+    assert any((tmp_path / "conv").iterdir())
