@@ -71,10 +71,12 @@ def test_a_task_past_its_time_limit_is_killed_and_the_rest_go_on(tmp_path, comm)
         "synthetic": {"delay_s": 30.0}, "schedule": {"task_timeout_s": 3.0}})
     s = run_campaign(cfg, tmp_path / "c.h5", comm, progress=None)
     d = read_campaign(tmp_path / "c.h5")
-    assert s["done"] == 4 and s["failed"] == 4 and s["wall_s"] < 60
+    assert s["done"] == 4 and s["failed"] == 4
     assert all(e.startswith("WorkerCrashError: task still running after "
                             "schedule.task_timeout_s = 3 s") for e in d["meta/error"])
     assert all(json.loads(t)["crash"]["signal"] == "SIGKILL" for t in d["shapes/stats_json"])
+    # killed by the timeout, not left to sleep out their 30 s
+    assert all(json.loads(t)["crash"]["timed_out"] for t in d["shapes/stats_json"])
 
 
 def test_process_and_in_rank_isolation_store_the_same_rows(tmp_path, comm):
