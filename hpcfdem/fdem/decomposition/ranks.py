@@ -348,24 +348,29 @@ class RankDecomposition:
         rows = np.empty(g.size, np.int64)
         here = owner == self.rank
         rows[here] = dom.local_of(g[here])
-        self._copy_peers, self._copy_send = [], []
-        sizes = []
+        sends, sizes = [], []
         off = 0
-        for q in sorted(set(owner.tolist()) - {self.rank}):
+        peers = sorted(set(owner.tolist()) - {self.rank})
+        for q in peers:
             theirs = np.flatnonzero(owner == q)  # ascending global id within each cluster
             theirs = theirs[np.argsort(g[theirs], kind="stable")]  # ... and overall
             rows[theirs] = -1 - (off + np.arange(theirs.size))
             off += theirs.size
             on_q = np.zeros(ids.size, bool)
             on_q[cl_of[owner == q]] = True
-            ours = np.sort(g[here & on_q[cl_of]])
-            self._copy_peers.append(q)
-            self._copy_send.append((dom.local_of(ours), np.zeros((ours.size, 3))))
+            sends.append(dom.local_of(np.sort(g[here & on_q[cl_of]])))
             sizes.append(theirs.size)
         self._copy_buf = np.zeros((off, 3))
         bounds = np.r_[0, np.cumsum(sizes)].astype(np.int64)
-        self._copy_recv = [self._copy_buf[bounds[k]:bounds[k + 1]]
-                           for k in range(len(sizes))]
+        # persistent messages on fixed buffers, as the halo's: nothing allocated per step
+        self._copy_send = []
+        for k, q in enumerate(peers):
+            buf = np.zeros((sends[k].size, 3))
+            self._copy_send.append((sends[k], buf))
+            self._msg.recv("copies_recv", self._copy_buf[bounds[k]:bounds[k + 1]], q,
+                           TAG_COPIES)
+            self._msg.send("copies_send", buf, q, TAG_COPIES)
+        self._has_copies = bool(peers)
         at = mine[np.unique(node_cluster[mine], return_index=True)[1]]
         return Clusters(node_cluster, s.beta[at].copy(), s.cmass[at].copy(), counted,
                         np.zeros((ids.size, 3)), split, split_ids, ptr, rows,
@@ -374,13 +379,12 @@ class RankDecomposition:
     def remote_copy_forces(self, f: np.ndarray) -> np.ndarray:
         """(r, 3) forces of the remote copies of our clusters: one exchange with every
         rank that holds a copy of one (24 B per copy each way)."""
-        if not self._copy_peers:
-            return self._copy_buf
-        send = []
-        for rows, buf in self._copy_send:
-            buf[:] = f[rows]
-            send.append(buf)
-        coll.exchange_with(self.comm, self._copy_peers, send, self._copy_recv, TAG_COPIES)
+        if self._has_copies:
+            self._msg.start("copies_recv")
+            for rows, buf in self._copy_send:
+                pack_rows(f, rows, buf)
+            self._msg.start("copies_send")
+            self._msg.wait("copies_recv", "copies_send")
         return self._copy_buf
 
     # ---- the messages of a step -------------------------------------------------------
