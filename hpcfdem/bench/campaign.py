@@ -60,12 +60,10 @@ def _job_toml(dataset_pairs: list[tuple[str, int]], steps: int, levels: list[int
 
 
 def _launch(ranks: int, job: Path, out: Path, timeout: float) -> float:
-    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-               OMPI_MCA_rmaps_base_oversubscribe="1")
-    for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
-        env.setdefault(k, "1")                # one thread per rank: ranks = cores
-    cmd = [shutil.which("mpiexec") or "mpiexec", "-n", str(ranks), "--oversubscribe",
-           sys.executable, "-m", "mpi4py", "-m", "hpcfdem.cli", "campaign", str(job),
+    from .machine import mpiexec
+
+    cmd, env = mpiexec(ranks)
+    cmd += [sys.executable, "-m", "mpi4py", "-m", "hpcfdem.cli", "campaign", str(job),
            "--out", str(out), "--quiet"]
     t0 = time.perf_counter()
     r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout)

@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -137,12 +136,10 @@ def _launch(args, speed: float) -> dict:
     """One run: in this process (1 rank) or under ``mpiexec -n ranks``."""
     if args.ranks <= 1:
         return one_run(args.mesh, speed, args.set, args.max_displacement)
-    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-               OMPI_MCA_rmaps_base_oversubscribe="1")
-    for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
-        env.setdefault(k, "1")
-    cmd = [shutil.which("mpiexec") or "mpiexec", "-n", str(args.ranks), "--oversubscribe",
-           sys.executable, "-m", "mpi4py", "-m", "hpcfdem.bench.crush", "--worker",
+    from .machine import mpiexec
+
+    cmd, env = mpiexec(args.ranks)
+    cmd += [sys.executable, "-m", "mpi4py", "-m", "hpcfdem.bench.crush", "--worker",
            "--mesh", str(args.mesh), "--speed", repr(speed)]
     if args.max_displacement is not None:
         cmd += ["--max-displacement", repr(args.max_displacement)]

@@ -39,7 +39,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -219,12 +218,10 @@ def project_step(n_tets: float, ranks: int, s_per_tet: float, *, cut_coeff: floa
 
 
 def _launch(ranks: int, args) -> dict:
-    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-               OMPI_MCA_rmaps_base_oversubscribe="1")
-    for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
-        env.setdefault(k, "1")  # one thread per rank: ranks = cores
-    cmd = [shutil.which("mpiexec") or "mpiexec", "-n", str(ranks), "--oversubscribe",
-           "--bind-to", getattr(args, "bind", "core"), sys.executable, "-m", "mpi4py", "-m",
+    from .machine import mpiexec
+
+    cmd, env = mpiexec(ranks)
+    cmd += ["--bind-to", getattr(args, "bind", "core"), sys.executable, "-m", "mpi4py", "-m",
            "hpcfdem.bench.fdem_parallel", "--worker", "--mesh", str(args.mesh),
            "--steps", str(args.steps), "--warmup", str(args.warmup),
            "--advance", str(args.advance), "--partition", args.partition]

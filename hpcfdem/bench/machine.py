@@ -6,6 +6,7 @@ machine_info() -> dict    cores, memory, CPU model, python, git hash
 peak_rss_mb() -> float    peak resident set size of this process, MB (since the last reset)
 rss_mb() -> float         resident set size now, MB
 reset_peak_rss() -> bool  restart the peak from the current size (Linux clear_refs)
+mpiexec(ranks) -> (argv prefix, env)   how a benchmark launches ranks of itself
 """
 
 from __future__ import annotations
@@ -13,8 +14,20 @@ from __future__ import annotations
 import os
 import platform
 import resource
+import shutil
 
 from ..provenance import git_hash
+
+
+def mpiexec(ranks: int) -> tuple[list[str], dict]:
+    """``mpiexec -n ranks --oversubscribe`` and its environment: Open MPI allowed as root,
+    one BLAS/numba thread per rank (ranks = cores) unless the caller's environment says
+    otherwise."""
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_rmaps_base_oversubscribe="1")
+    for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        env.setdefault(k, "1")
+    return [shutil.which("mpiexec") or "mpiexec", "-n", str(ranks), "--oversubscribe"], env
 
 
 def peak_rss_mb() -> float:
