@@ -76,11 +76,16 @@ def _read_slice(p: Path) -> np.ndarray:
 
 
 def _split_dataset(path: str | Path, dataset: str | None) -> tuple[Path, str | None]:
-    """``FILE.h5:/name`` -> (FILE.h5, /name) unless a file of that full name exists."""
+    """``FILE.h5:/name`` -> (FILE.h5, /name) unless a file of that full name exists;
+    GrainFileError if the file is not there."""
     spath = str(path)
     if dataset is None and ":" in spath and not Path(spath).exists():
         spath, dataset = spath.rsplit(":", 1)
-    return Path(spath), dataset
+    p = Path(spath)
+    if not p.exists():
+        raise GrainFileError(f"{p}: no such file or directory (give a .tif/.tiff stack, a "
+                             "folder of 2-D slices, a .npy or an .h5/.hdf5 file)")
+    return p, dataset
 
 
 def _h5_dataset_name(h, p: Path, dataset: str | None) -> str:
@@ -112,9 +117,6 @@ def read_voxels(path: str | Path, dataset: str | None = None) -> np.ndarray:
     Every failure is a GrainFileError naming the file.
     """
     p, dataset = _split_dataset(path, dataset)
-    if not p.exists():
-        raise GrainFileError(f"{p}: no such file or directory (give a .tif/.tiff stack, a "
-                             "folder of 2-D slices, a .npy or an .h5/.hdf5 file)")
     try:
         if p.is_dir():
             files = sorted(q for q in p.iterdir() if q.suffix.lower() in SLICE_SUFFIXES)
@@ -221,9 +223,6 @@ def read_voxel_size(path: str | Path, dataset: str | None = None) -> tuple[float
     description of where it was found). Anisotropic voxels raise GrainFileError.
     """
     p, dataset = _split_dataset(path, dataset)
-    if not p.exists():
-        raise GrainFileError(f"{p}: no such file or directory (give a .tif/.tiff stack, a "
-                             "folder of 2-D slices, a .npy or an .h5/.hdf5 file)")
     try:
         if p.is_dir():
             tifs = sorted(q for q in p.iterdir() if q.suffix.lower() in (".tif", ".tiff"))
