@@ -15,6 +15,10 @@ never touches HDF5). :class:`Coordinator` is what the farm asks for the next tas
   keys dealt largest-first to the least-loaded worker); the same request protocol
   then only serves each worker its own list, so progress is still reported.
 
+``schedule.order = "coarse_first"`` hands the tasks out level by level instead (the
+coarsest first, largest first within a level), so that a campaign spread over several
+sessions has whole coarse levels to report after each of them.
+
 Tasks of at least ``schedule.group_min_level`` triangles run first on groups of
 ``schedule.group_ranks`` ranks (sub-communicators from
 :func:`hpcfdem.parallel.comm.split_groups`): the group's first rank talks to the
@@ -60,24 +64,33 @@ import numpy as np
 from .tasks import CampaignConfig, Task, build_tasks, shape_key, shard_tasks
 
 
-def static_assignment(tasks: list[Task], n_workers: int) -> list[list[Task]]:
+def task_order(order: str):
+    """Sort key of the pending tasks: ``largest_first`` (predicted cost, descending) or
+    ``coarse_first`` (level ascending, then cost descending); the row breaks ties."""
+    if order == "coarse_first":
+        return lambda t: (t.level, -t.cost, t.index)
+    return lambda t: (-t.cost, t.index)
+
+
+def static_assignment(tasks: list[Task], n_workers: int,
+                      order: str = "largest_first") -> list[list[Task]]:
     """Split ``tasks`` over ``n_workers`` by predicted cost (LPT over shape keys).
 
     All tasks of one shape key go to one worker; keys are dealt largest-first to the
-    least-loaded worker; each worker's list is then ordered largest task first.
+    least-loaded worker; each worker's list is then ordered by :func:`task_order`.
     """
     groups: dict = {}
     for t in tasks:
         groups.setdefault(shape_key(t), []).append(t)
-    order = sorted(groups, key=lambda k: (-sum(t.cost for t in groups[k]), k))
+    keys = sorted(groups, key=lambda k: (-sum(t.cost for t in groups[k]), k))
     load = [0.0] * n_workers
     out: list[list[Task]] = [[] for _ in range(n_workers)]
-    for k in order:
+    for k in keys:
         w = min(range(n_workers), key=lambda i: (load[i], i))
         out[w] += groups[k]
         load[w] += sum(t.cost for t in groups[k])
     for lst in out:
-        lst.sort(key=lambda t: (-t.cost, t.index))
+        lst.sort(key=task_order(order))
     return out
 
 
@@ -94,20 +107,23 @@ class Coordinator:
     tasks : the pending tasks of this phase (a worker is named by its world rank)
     workers : world ranks that ask for work
     policy : ``dynamic`` or ``static``
+    order : ``largest_first`` or ``coarse_first`` (:func:`task_order`)
     total, already : tasks of the whole file and those finished before this run
     stream : where the progress line goes (None: silent)
     """
 
     def __init__(self, tasks: list[Task], workers: list[int], policy: str,
                  total: int, already: int, stream=None, every_s: float = 5.0,
-                 failed_before: int = 0, label: str = "campaign"):
+                 failed_before: int = 0, label: str = "campaign",
+                 order: str = "largest_first"):
         self.lock = threading.Lock()
         self.policy = policy
-        self.pending = sorted(tasks, key=lambda t: (-t.cost, t.index))
+        self.pending = sorted(tasks, key=task_order(order))
+        self.coarse_first = order == "coarse_first"
         self.keys: dict[int, set] = {w: set() for w in workers}
         self.queues: dict[int, list[Task]] = {}
         if policy == "static":
-            split = static_assignment(tasks, len(workers))
+            split = static_assignment(tasks, len(workers), order)
             self.queues = {w: split[i] for i, w in enumerate(workers)}
         self.total, self.done, self.failed = total, already, failed_before
         self.run_cost = sum(t.cost for t in tasks)
@@ -138,7 +154,7 @@ class Coordinator:
         choice = best
         if shape_key(best) not in held:
             for t in self.pending:
-                if t.cost < 0.5 * best.cost:
+                if t.cost < 0.5 * best.cost or (self.coarse_first and t.level != best.level):
                     break
                 if shape_key(t) in held:
                     choice = t
@@ -294,14 +310,14 @@ def run_campaign(cfg: CampaignConfig, out, comm, *, resume: bool = False,
     if cfg.schedule.isolation == "process":
         from .worker import TaskWorker
 
-        worker = TaskWorker(cfg, grains, stage_fn)
+        worker = TaskWorker(cfg, grains, stage_fn, fields_root(out))
     exists = comm.bcast(out.exists() if comm.Get_rank() == 0 else None, root=0)
     resumed = bool(resume and exists)
     if resumed:
         store = open_store(out, cfg, tasks, comm, shard)
     else:
         store = create_store(out, cfg, tasks, grains, comm, shard, len(all_tasks))
-    ctx = stages.StageContext(cfg, grains)
+    ctx = stages.StageContext(cfg, grains, fields_root(out))
     try:
         if not resumed and comm.Get_rank() == 0:
             _write_grains(store, ctx, tasks)
@@ -319,7 +335,8 @@ def run_campaign(cfg: CampaignConfig, out, comm, *, resume: bool = False,
         runner = _Runner(cfg, store, ctx, stage_fn, comm, row_of, attempts, worker)
         coord_kw = dict(total=len(tasks), already=already, failed_before=failed_before,
                         stream=progress if comm.Get_rank() == 0 else None,
-                        every_s=cfg.schedule.progress_every_s, label=cfg.name)
+                        every_s=cfg.schedule.progress_every_s, label=cfg.name,
+                        order=cfg.schedule.order)
         gsize = min(cfg.schedule.group_ranks, comm.Get_size())
         big = [t for t in pending if t.group] if gsize > 1 else []
         small = [t for t in pending if not (t.group and gsize > 1)]
@@ -451,6 +468,13 @@ def _write_grains(store, ctx, tasks: list[Task]) -> None:
         except Exception as exc:  # a bad grain fails its tasks later, with the reason
             store.write_grain(gi, f"unreadable: {exc}", np.nan, np.nan)
     store.sync()
+
+
+def fields_root(out: Path) -> Path:
+    """The folder of the crush outputs of ``store.fields_grains``: ``<stem>_fields`` beside
+    the campaign file ``out``."""
+    out = Path(out).resolve()
+    return out.parent / f"{out.stem}_fields"
 
 
 def check_comm(comm) -> None:

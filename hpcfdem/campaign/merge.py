@@ -122,6 +122,12 @@ def merge_shards(shards, out, virtual: bool = False) -> dict:
                     dst = f[f"grains/{name}"]
                     for gi in np.flatnonzero(filled):
                         dst[gi] = col[gi]
+                # the source-surface rows are written by the shard that ran the grain
+                have = np.isfinite(src_grains["indices"][...]).any(axis=1)
+                for name in ("indices", "area_pdf", "height_pdf", "valence_hist"):
+                    col = src_grains[name][...]
+                    for gi in np.flatnonzero(have):
+                        f[f"grains/{name}"][gi] = col[gi]
                 f["grains/name"][...] = s["grains/name"][...]
                 f["grains/dataset"][...] = s["grains/dataset"][...]
                 if "crush/disp_grid" in s:

@@ -2,9 +2,12 @@
 
 shape stage  (grain surface, variant, nmax, level)
     SH fit (once per grain × variant on a rank: the fit is cached and every further
-    level of that grain and variant only re-evaluates it) → geodesic surface of
-    ``level`` triangles → shape indices → surface-mesh quality (n_A, n_H PDFs, valence)
-    → gmsh tets scaled to a 1 mm equivalent sphere → tet quality
+    level of that grain and variant only re-evaluates it), with a refit at every degree
+    n = 1..nmax (the error and the shape indices against nmax, at 1280 triangles) →
+    geodesic surface of ``level`` triangles → validation → shape indices (roundness at
+    1280 triangles, as the source study) → surface-mesh quality (n_A, n_H PDFs,
+    valence) → gmsh tets scaled to a 1 mm equivalent sphere → tet quality; the source
+    surface's own indices and mesh quality (the reference of every error) once per grain
 crush stage  the FDEM crush of those tets between platens (:mod:`hpcfdem.fdem`)
              → force–displacement series, peak force, stiffness, fragments, energy;
              crushing strength σ = F_peak / d² with d the initial platen gap (the
@@ -21,7 +24,7 @@ halfway with an error (a failed task keeps its partial curve).
 
 Every task stores the same rows whichever rank runs it, and whether or not its SH fit
 was already in that rank's cache: the fit cache holds the fit's statistics and its
-error against nmax with the model, so a task that reuses a fit stores them too.
+refits against nmax with the model, so a task that reuses a fit stores them too.
 
 Public
 ------
@@ -116,10 +119,13 @@ class StageContext:
     task whose process dies there keeps what it had computed.
     """
 
-    def __init__(self, cfg: CampaignConfig, grains: list[tuple[str, str]]):
+    def __init__(self, cfg: CampaignConfig, grains: list[tuple[str, str]],
+                 fields_root=None):
         self.cfg = cfg
         self.grains = grains
+        self.fields_root = fields_root
         self.fits: dict = {}
+        self._references: dict[int, dict] = {}
         self.n_fits = 0
         self._surfaces: dict[str, list[Surface]] = {}
         self._stars: dict[int, tuple[int, float]] = {}
@@ -132,6 +138,33 @@ class StageContext:
             ok, frac = test(self.surface(gi))
             self._stars[gi] = (int(bool(ok)), float(frac))
         return self._stars[gi]
+
+    def reference(self, gi: int) -> dict:
+        """The source surface's rows of /grains (indices, n_A/n_H PDFs, valence), cached.
+
+        Indices by :func:`hpcfdem.report.shapes.original_indices` (roundness on the
+        source resampled at 1280 triangles through its sphere map, as every
+        reconstruction's).
+        """
+        if gi not in self._references:
+            from ..report.shapes import original_indices
+
+            s = self.surface(gi)
+            pa, ph, hist = surface_quality(s.vertices, s.faces)
+            self._references[gi] = {"indices": original_indices(s), "area_pdf": pa,
+                                    "height_pdf": ph, "valence_hist": hist}
+        return self._references[gi]
+
+    def fields_dir(self, task: Task):
+        """(absolute, relative to the campaign file's folder) output directory of a task
+        whose grain is in ``store.fields_grains``, else (None, '')."""
+        if self.fields_root is None or task.grain not in self.cfg.store.fields_grains:
+            return None, ""
+        from pathlib import Path
+
+        root = Path(self.fields_root)
+        rel = f"{root.name}/{task.grain}_{task.variant}_{task.level}"
+        return root.parent / rel, rel
 
     def surface(self, gi: int) -> Surface:
         """The original surface of grain ``gi`` (validated by its data set)."""
@@ -317,40 +350,45 @@ def _fit_or_reuse(task: Task, ctx: StageContext, surface: Surface):
 
     Spherical: :func:`hpcfdem.shapes.sh_fit.fit_spherical` (centre = mean of the
     vertices; a non-star grain is fitted anyway and flagged). Cartesian: the bijective
-    parameterisation :func:`hpcfdem.shapes.parameterise.parameterise`, then
-    :func:`hpcfdem.shapes.sh_fit.fit_cartesian`. Returns (model, fit stats, error
-    against nmax (nmax+1,), reused); the error curve is cached with the model, so every
-    task of the key stores it, fitted here or reused.
+    parameterisation :func:`hpcfdem.shapes.reconstruct.sphere_map`, then
+    :func:`hpcfdem.shapes.sh_fit.fit_cartesian`. Returns (model, fit stats, refits,
+    reused), refits = :func:`_refits_vs_nmax`; they are cached with the model, so every
+    task of the key stores them, fitted here or reused.
     """
     import warnings
 
     key = (task.grain_index, task.variant)
     if key in ctx.fits:
-        model, stats, curve = ctx.fits[key]
-        return model, stats, curve, True
+        model, stats, refits = ctx.fits[key]
+        return model, stats, refits, True
     from ..shapes.sh_fit import StarShapeWarning, fit_cartesian, fit_spherical
 
     stats: dict = {}
     if task.variant == "spherical":
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", StarShapeWarning)
-            model = fit_spherical(surface, task.nmax)
+        def fit(n):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", StarShapeWarning)
+                return fit_spherical(surface, n, warn=False)
+
         stats["param_time_s"] = 0.0
     else:
-        from ..shapes.parameterise import parameterise
+        from ..shapes.reconstruct import sphere_map
 
         t0 = time.perf_counter()
-        pmap = parameterise(surface.vertices, surface.faces)
+        pmap, _ = sphere_map(surface)        # memoised: the source's roundness reuses it
         stats["param_time_s"] = time.perf_counter() - t0
         stats["flipped_faces"] = pmap.stats.get("flipped_faces", np.nan)
         stats["log_area_ratio_std"] = pmap.stats.get("log_area_ratio_std", np.nan)
-        model = fit_cartesian(surface, task.nmax, pmap.points)
+
+        def fit(n):
+            return fit_cartesian(surface, n, pmap.points)
+    model = fit(task.nmax)
     for k in ("fit_time_s", "condition_number", "residual_rms_m", "residual_max_m"):
         stats[k] = float(model.stats.get(k, np.nan))
-    curve = _error_vs_nmax(surface, model)
-    ctx.fits[key] = (model, stats, curve)
+    refits = _refits_vs_nmax(surface, model, fit, ctx.cfg.shape.refit_degrees)
+    ctx.fits[key] = (model, stats, refits)
     ctx.n_fits += 1
-    return model, stats, curve, False
+    return model, stats, refits, False
 
 
 def _errors(orig: Surface, surf: Surface) -> dict:
@@ -360,28 +398,37 @@ def _errors(orig: Surface, surf: Surface) -> dict:
     return reconstruction_errors(orig, surf)
 
 
-def _error_vs_nmax(orig: Surface, model, level: int = 3) -> np.ndarray:
-    """rms distance / d_eq of the model truncated to degree n = 0..nmax, at 20·4^level faces.
+def _refits_vs_nmax(orig: Surface, model, fit, degrees=(), level: int = 3):
+    """The refit of every degree n of ``degrees`` (() = 1..nmax) and nmax, evaluated at
+    20·4^level faces.
 
-    Truncation is exact for an orthonormal basis (the least-squares fit of degree n is
-    not, so this is the error of the nmax fit's low-degree part, as the study's
-    reconstructions at lower nmax would differ slightly).
+    ``fit(n)`` fits degree n from the same samples as ``model`` (the degree-nmax fit,
+    reused for n = nmax), as the source study's reconstructions at each nmax. Returns
+    (rms distance / d_eq (nmax+1,), shape indices (nmax+1, K) by
+    :data:`hpcfdem.campaign.store.INDEX_COLUMNS`); row 0, degrees not refitted and the
+    rows of a degenerate refit (e.g. inside-out, no distance or indices) NaN.
     """
+    from ..report.shapes import reconstruction_indices
     from ..shapes.geodesic import evaluate_on_geodesic
+    from .store import INDEX_COLUMNS
 
-    out = np.full(model.nmax + 1, np.nan)
-    for n in range(1, model.nmax + 1):
+    rms = np.full(model.nmax + 1, np.nan)
+    idx = np.full((model.nmax + 1, len(INDEX_COLUMNS)), np.nan)
+    for n in sorted(set(degrees or range(1, model.nmax)) | {model.nmax}):
         try:
-            surf = evaluate_on_geodesic(model.truncated(n), level, name=orig.name)
-            out[n] = _errors(orig, surf)["rms_dist"]
-        except Exception:  # a degenerate truncation (e.g. inside-out) has no distance
+            m = model if n == model.nmax else fit(n)
+            surf = evaluate_on_geodesic(m, level, name=orig.name)
+            rms[n] = _errors(orig, surf)["rms_dist"]
+            ix = reconstruction_indices(m, surf)
+            idx[n] = [ix.get(c, np.nan) for c in INDEX_COLUMNS]
+        except Exception:  # a degenerate refit (e.g. inside-out) has no distance/indices
             continue
-    return out
+    return rms, idx
 
 
 def _shape_stage(task: Task, ctx: StageContext, res: TaskResult) -> Surface:
+    from ..report.shapes import reconstruction_indices
     from ..shapes.geodesic import evaluate_on_geodesic, icosphere
-    from ..shapes.indices import shape_indices
     from ..shapes.star import is_star_shaped
     from ..shapes.validate import surface_defects
 
@@ -392,9 +439,11 @@ def _shape_stage(task: Task, ctx: StageContext, res: TaskResult) -> Surface:
     res.star_shaped = star
     res.stats["multi_hit_fraction"] = frac
     res.stats["nonstar_spherical"] = bool(star == 0 and task.variant == "spherical")
-    model, fstats, curve, reused = _fit_or_reuse(task, ctx, orig)
+    model, fstats, (curve, nmax_idx), reused = _fit_or_reuse(task, ctx, orig)
+    res.grain = ctx.reference(task.grain_index)
     res.fit_reused = reused
     res.nmax_rms_dist = curve.copy()
+    res.nmax_indices = nmax_idx.copy()
     t1 = time.perf_counter()
     surf = evaluate_on_geodesic(model, level_k(task.level), name=orig.name)
     res.fit = dict(fstats, eval_time_s=time.perf_counter() - t1)
@@ -412,7 +461,7 @@ def _shape_stage(task: Task, ctx: StageContext, res: TaskResult) -> Surface:
         res.timings["shape_s"] = time.perf_counter() - t0
         raise MeshError(f"{orig.name}: {task.variant} SH at level {task.level} is not a valid "
                         f"surface, not meshed: {'; '.join(verdict['defects'])}")
-    res.indices = shape_indices(surf)
+    res.indices = reconstruction_indices(model, surf)
     res.timings["shape_s"] = time.perf_counter() - t0
     return surf
 
@@ -440,13 +489,15 @@ def _crush_stage(task: Task, ctx: StageContext, mesh, res: TaskResult, comm) -> 
     t0 = time.perf_counter()
     from ..fdem.solver import crush
 
+    out_dir, rel = ctx.fields_dir(task)
     if comm.Get_size() > 1:
-        out = crush(ctx.scene(), mesh, comm=comm)
+        out = crush(ctx.scene(), mesh, comm=comm, out_dir=out_dir)
         if out is None:                       # not the group's first rank
             return
         res.stats["crush_ranks"] = comm.Get_size()
     else:
-        out = crush(ctx.scene(), mesh)
+        out = crush(ctx.scene(), mesh, out_dir=out_dir)
+    res.fields_dir = rel
     res.disp = np.asarray(out.curve["disp_m"], float)
     # the mean of both platens: the top platen alone also carries the grain's inertia
     res.force = 0.5 * (np.asarray(out.curve["force_top_N"], float)

@@ -14,19 +14,31 @@ L levels, K shape indices; every per-task dataset has the task row first)::
                  rank (T,) i4, attempt (T,) i4 (tries that reached the file, killed ones too)
                  t_start_unix, wall_s, shape_s, mesh_s, crush_s (T,) f8 [s]
                  fit_reused (T,) u1    the SH fit came from a previous level of that rank
+                 fields_dir (T,) S256  the task's crush output directory (fields.vtu,
+                                       fields.h5, summary.json, curve.h5) relative to the
+                                       file's folder, for the grains of
+                                       store.fields_grains ('' for the others)
                  runs (64,) S16384     one JSON record per run (ranks, policy, wall,
                                        busy per rank, imbalance, efficiency, ...)
     /grains      name, dataset (G,) S   source (G,) S256   volume_m3, d_eq_m (G,) f8
                  star_shaped (G,) i1 (-1 unknown)   multi_hit_fraction (G,) f8
+                 indices (G, K) f8, attr columns: the source surface's shape indices
+                               (roundness at 1280 triangles), the reference of every error
+                 area_pdf, height_pdf (G, B) f8, valence_hist (G, 16) i8: the source
+                               (marching-cubes) surface's mesh quality
     /shapes      indices (T, K) f8, attr columns   fit (T, F) f8, attr columns
                  star_shaped (T,) i1   stats_json (T,) S4096 (JSON: valid and defects
                                of the SH surface, multi-hit fraction, crush status and
                                reason, crash {signal, exit_code, stage} of a task whose
                                process died, traceback, ...; always valid JSON: the
                                traceback, then long texts, are cut to fit)
-                 nmax_rms_dist (T, nmax+1) f8  error of the fit truncated to degree n,
-                               evaluated at 1280 triangles (every task with a fit, whether
-                               its rank fitted or reused it)
+                 valid (T,) i1  1 the SH surface passed validation, 0 it did not, -1 not
+                               checked (the defects are in stats_json)
+                 nmax_rms_dist (T, nmax+1) f8  rms distance / d_eq of the refit of degree
+                               n (row n, row 0 NaN), attr method = 'refit'
+                 nmax_indices (T, nmax+1, K) f8  the shape indices of that refit, attr
+                               columns; both evaluated at 1280 triangles, for every task
+                               with a fit, whether its rank fitted or reused it
     /meshes      n_vertices, n_faces (T,) i4   vertices (T, Vmax, 3) f8  faces (T, Fmax, 3) i4
                  n_tets, n_nodes, n_interfaces (T,) i8   tet_quality (T, Q) f8, attr columns
                  area_pdf, height_pdf (T, B) f8 (attrs bins), valence_hist (T, 16) i8
@@ -68,7 +80,7 @@ from ..errors import StoreError
 from ..fdem.results import CAMPAIGN_FIELDS
 from .tasks import CampaignConfig, Task, task_list_digest
 
-LAYOUT = "hpcfdem-campaign/2"
+LAYOUT = "hpcfdem-campaign/3"
 INDEX_COLUMNS = (
     "volume_m3", "area_m2", "d_eq_m", "L", "I", "S", "elongation", "flatness",
     "aspect_ratio", "sphericity", "convexity", "roundness", "inscribed_radius_m",
@@ -106,7 +118,12 @@ class TaskResult:
     timings : shape_s, mesh_s, crush_s [s]
     star_shaped : 1/0, or -1 when not known
     fit_reused : the SH fit was reused from an earlier level
-    nmax_rms_dist : (nmax+1,) rms distance / d_eq of the fit truncated to each degree
+    nmax_rms_dist : (nmax+1,) rms distance / d_eq of the refit of each degree n
+    nmax_indices : (nmax+1, K) the shape indices of those refits (:data:`INDEX_COLUMNS`)
+    grain   : the source surface's rows of /grains: ``indices`` (dict by
+              :data:`INDEX_COLUMNS` name), ``area_pdf``, ``height_pdf``, ``valence_hist``
+              (the same from every task of the grain)
+    fields_dir : the crush output directory relative to the campaign file's folder
     """
 
     indices: dict = field(default_factory=dict)
@@ -126,6 +143,9 @@ class TaskResult:
     star_shaped: int = -1
     fit_reused: bool = False
     nmax_rms_dist: np.ndarray | None = None
+    nmax_indices: np.ndarray | None = None
+    grain: dict = field(default_factory=dict)
+    fields_dir: str = ""
 
 
 def _s(n: int) -> str:
@@ -158,6 +178,12 @@ def _schema(cfg: CampaignConfig, n_tasks: int, n_grains: int) -> dict[str, tuple
         "grains/source": ((G,), _s(256), b""), "grains/volume_m3": ((G,), f8, nan),
         "grains/d_eq_m": ((G,), f8, nan), "grains/star_shaped": ((G,), "i1", -1),
         "grains/multi_hit_fraction": ((G,), f8, nan),
+        "grains/indices": ((G, K), f8, nan),
+        "grains/area_pdf": ((G, len(AREA_BINS) - 1), f8, nan),
+        "grains/height_pdf": ((G, len(HEIGHT_BINS) - 1), f8, nan),
+        "grains/valence_hist": ((G, VALENCE_MAX), i8, 0),
+        "meta/fields_dir": ((T,), _s(256), b""), "shapes/valid": ((T,), "i1", -1),
+        "shapes/nmax_indices": ((T, cfg.shape.nmax + 1, K), f8, nan),
         "shapes/indices": ((T, K), f8, nan), "shapes/fit": ((T, len(FIT_COLUMNS)), f8, nan),
         "shapes/star_shaped": ((T,), "i1", -1), "shapes/stats_json": ((T,), _s(4096), b""),
         "shapes/nmax_rms_dist": ((T, cfg.shape.nmax + 1), f8, nan),
@@ -187,6 +213,11 @@ def _schema(cfg: CampaignConfig, n_tasks: int, n_grains: int) -> dict[str, tuple
 def _column_attrs(f, cfg: CampaignConfig) -> None:
     f["shapes/indices"].attrs["columns"] = json.dumps(INDEX_COLUMNS)
     f["shapes/fit"].attrs["columns"] = json.dumps(FIT_COLUMNS)
+    f["shapes/nmax_indices"].attrs["columns"] = json.dumps(INDEX_COLUMNS)
+    f["shapes/nmax_rms_dist"].attrs["method"] = "refit"
+    f["grains/indices"].attrs["columns"] = json.dumps(INDEX_COLUMNS)
+    f["grains/area_pdf"].attrs["bins"] = AREA_BINS
+    f["grains/height_pdf"].attrs["bins"] = HEIGHT_BINS
     f["meshes/tet_quality"].attrs["columns"] = json.dumps(TET_QUALITY_COLUMNS)
     f["meshes/area_pdf"].attrs["bins"] = AREA_BINS
     f["meshes/height_pdf"].attrs["bins"] = HEIGHT_BINS
@@ -357,6 +388,12 @@ class CampaignStore:
         f["shapes/star_shaped"][row] = int(res.star_shaped)
         if res.nmax_rms_dist is not None:
             f["shapes/nmax_rms_dist"][row] = res.nmax_rms_dist
+        if res.nmax_indices is not None:
+            f["shapes/nmax_indices"][row] = res.nmax_indices
+        if "valid" in res.stats:
+            f["shapes/valid"][row] = int(bool(res.stats["valid"]))
+        if res.grain:
+            self._write_grain_reference(row, res.grain)
         f["shapes/stats_json"][row] = stats_text(res.stats, 4096)
         if res.vertices is not None and res.faces is not None:
             nv, nf = len(res.vertices), len(res.faces)
@@ -392,6 +429,7 @@ class CampaignStore:
         for k in ("shape_s", "mesh_s", "crush_s"):
             meta[k][row] = float(res.timings.get(k, np.nan))
         meta["fit_reused"][row] = int(bool(res.fit_reused))
+        meta["fields_dir"][row] = _enc(res.fields_dir, 256)
         meta["rank"][row] = rank
         meta["attempt"][row] = attempt
         meta["t_start_unix"][row] = t_start
@@ -401,6 +439,17 @@ class CampaignStore:
         self.sync()                       # every row above is on disk ...
         meta["done"][row] = 1             # ... before the task counts as finished
         self.sync()
+
+    def _write_grain_reference(self, row: int, ref: dict) -> None:
+        """The /grains rows of task ``row``'s grain: its source surface's indices and mesh
+        quality (identical from every task of that grain, so rewriting is harmless)."""
+        gi = int(self.f["meta/grain_index"][row])
+        g = self.f["grains"]
+        if "indices" in ref:
+            g["indices"][gi] = [ref["indices"].get(c, np.nan) for c in INDEX_COLUMNS]
+        for k in ("area_pdf", "height_pdf", "valence_hist"):
+            if ref.get(k) is not None:
+                g[k][gi] = ref[k]
 
     def _write_curve(self, row: int, disp: np.ndarray, force: np.ndarray) -> None:
         n = len(disp)
@@ -579,8 +628,10 @@ def read_campaign(path) -> dict:
         attrs["config"] = json.loads(attrs["config_json"])
         attrs["runs"] = [json.loads(r) for r in f["meta/runs"][...] if r]
         out["attrs"] = attrs
-        for name in ("shapes/indices", "shapes/fit", "meshes/tet_quality", "crush/summary"):
+        for name in ("shapes/indices", "shapes/fit", "meshes/tet_quality", "crush/summary",
+                     "shapes/nmax_indices", "grains/indices"):
             out[f"{name}@columns"] = tuple(json.loads(f[name].attrs["columns"]))
+        out["shapes/nmax_rms_dist@method"] = str(f["shapes/nmax_rms_dist"].attrs["method"])
         out["weibull@variants"] = tuple(json.loads(f["weibull"].attrs["variants"]))
         out["weibull@levels"] = tuple(json.loads(f["weibull"].attrs["levels"]))
     for k, v in list(out.items()):

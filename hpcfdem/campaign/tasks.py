@@ -6,7 +6,8 @@ are errors). The task list is the cartesian product
 
     task index = ((grain · n_variants) + variant) · n_levels + level
 
-in that fixed order, so the same configuration always gives the same row of every task
+(levels of ``shape.subset_levels`` only for a seeded subset of the grains) in that
+fixed order, so the same configuration always gives the same row of every task
 in the campaign file (resume and shard merge rely on it).
 
 Each task carries a *predicted cost* in seconds from :class:`CostModel`:
@@ -36,6 +37,7 @@ campaign_from_dict(data, source)         dict → CampaignConfig (validated)
 level_k(n_tri)                           geodesic subdivision count k for 20·4^k triangles
 predicted_cost(cfg, variant, level)      predicted seconds of one task
 build_tasks(cfg, grains)                 the task list for (dataset, name) grain pairs
+subset_grains(cfg, grains)               the grains that run the subset levels
 shape_key(task)                          the (grain_index, variant) key of a shared fit
 task_list_digest(tasks)                  a short hash of the task list (resume checks)
 shard_tasks(tasks, i, n)                 the tasks of shard i of n (balanced by cost)
@@ -79,11 +81,21 @@ class ShapeConfig:
     """SH reconstruction of every grain: variants, truncation degree and mesh levels.
 
     levels are triangle counts of the geodesic discretisation, 20·4^k for k = 1..4.
+    refit_degrees : the degrees n < nmax refitted for the error and the indices against
+                    nmax (() = every n = 1..nmax-1; the degree-nmax fit is always there)
+    subset_levels : levels run for a subset of the grains only (e.g. the costly 5120):
+                    ``subset_per_dataset`` grains of each data set, drawn without
+                    replacement by ``numpy.random.default_rng(subset_seed)`` from the data
+                    set's grains of the campaign in their order (:func:`subset_grains`)
     """
 
     nmax: int = 15
     variants: tuple[str, ...] = VARIANTS
     levels: tuple[int, ...] = LEVELS
+    refit_degrees: tuple[int, ...] = ()
+    subset_levels: tuple[int, ...] = ()
+    subset_per_dataset: int = 8
+    subset_seed: int = 0
 
     def __post_init__(self):
         bad = [v for v in self.variants if v not in VARIANTS]
@@ -99,6 +111,14 @@ class ShapeConfig:
             raise ValueError("shape.levels and shape.variants must not repeat")
         if not 1 <= self.nmax <= 40:
             raise ValueError(f"shape.nmax = {self.nmax}: expected 1..40")
+        if any(not 1 <= n <= self.nmax for n in self.refit_degrees):
+            raise ValueError(f"shape.refit_degrees {list(self.refit_degrees)}: expected "
+                             f"degrees 1..nmax = {self.nmax}")
+        if not set(self.subset_levels) <= set(self.levels):
+            raise ValueError(f"shape.subset_levels {list(self.subset_levels)} must be among "
+                             f"shape.levels {list(self.levels)}")
+        if self.subset_per_dataset < 1:
+            raise ValueError("shape.subset_per_dataset must be >= 1")
 
 
 @dataclass(frozen=True)
@@ -128,10 +148,16 @@ class StoreConfig:
     curve_points : samples of the common displacement grid 0..max_displacement_m
     raw_points   : capacity of the padded raw series (longer series are thinned by an
                    integer stride, which is stored)
+    fields_grains: grain names whose crushes also write their whole output (fields.vtu
+                   and fields.h5 with von Mises at the peak, damage and fragments,
+                   summary.json, curve.h5) into ``<file stem>_fields/<grain>_<variant>_
+                   <level>/`` beside the campaign file, named in ``meta/fields_dir``: the
+                   fracture patterns of the report
     """
 
     curve_points: int = 256
     raw_points: int = 4096
+    fields_grains: tuple[str, ...] = ()
 
     def __post_init__(self):
         if self.curve_points < 2 or self.raw_points < 2:
@@ -157,6 +183,9 @@ class ScheduleConfig:
 
     policy          : ``dynamic`` (rank 0 hands out tasks largest-first while also
                       working) or ``static`` (a split by predicted cost, no messages)
+    order           : ``largest_first`` (by predicted cost: the best load balance) or
+                      ``coarse_first`` (level by level, coarsest first, largest first
+                      within a level: a campaign stopped part-way has whole coarse levels)
     group_ranks     : ranks per group for the largest tasks (1 = every task on one rank)
     group_min_level : tasks of at least this many triangles run on a group of
                       ``group_ranks`` ranks (0 = never), crushed domain-decomposed over
@@ -177,6 +206,7 @@ class ScheduleConfig:
     """
 
     policy: Literal["dynamic", "static"] = "dynamic"
+    order: Literal["largest_first", "coarse_first"] = "largest_first"
     group_ranks: int = 1
     group_min_level: int = 0
     progress_every_s: float = 5.0
@@ -299,15 +329,41 @@ def predicted_cost(cfg: CampaignConfig, variant: str, level: int) -> float:
     return shape + c.s_per_element_step * (1.0 + c.interfaces_per_tet) * tets * steps
 
 
+def subset_grains(cfg: CampaignConfig, grains: list[tuple[str, str]]) -> set[int]:
+    """Grain indices that also run the ``shape.subset_levels``.
+
+    Per data set, ``min(subset_per_dataset, n)`` of its n grains (in campaign order),
+    drawn without replacement by ``numpy.random.default_rng(subset_seed)``: the same
+    configuration and grain list always give the same subset.
+    """
+    import numpy as np
+
+    by_set: dict[str, list[int]] = {}
+    for gi, (dataset, _) in enumerate(grains):
+        by_set.setdefault(dataset, []).append(gi)
+    rng = np.random.default_rng(cfg.shape.subset_seed)
+    out: set[int] = set()
+    for dataset in sorted(by_set):
+        members = by_set[dataset]
+        k = min(cfg.shape.subset_per_dataset, len(members))
+        out.update(int(members[i]) for i in rng.choice(len(members), size=k, replace=False))
+    return out
+
+
 def build_tasks(cfg: CampaignConfig, grains: list[tuple[str, str]]) -> list[Task]:
     """The task list for the grains ``[(dataset, name), ...]`` in campaign order.
 
-    Task ``index`` runs grain-major, then variant, then level (module docstring).
+    Task ``index`` runs grain-major, then variant, then level (module docstring); a
+    level of ``shape.subset_levels`` is listed only for the grains of
+    :func:`subset_grains`.
     """
     tasks = []
+    subset = subset_grains(cfg, grains) if cfg.shape.subset_levels else set()
     for gi, (dataset, name) in enumerate(grains):
         for variant in cfg.shape.variants:
             for level in cfg.shape.levels:
+                if level in cfg.shape.subset_levels and gi not in subset:
+                    continue
                 group = (
                     cfg.schedule.group_ranks > 1
                     and cfg.schedule.group_min_level > 0

@@ -829,7 +829,7 @@ def build_stepper(scene: Scene, mesh=None, comm=None,
 
 
 def crush(scene: Scene, mesh=None, hooks=(), max_steps: int | None = None, comm=None,
-          partition: str = DEFAULT_PARTITION) -> CrushResult | None:
+          partition: str = DEFAULT_PARTITION, out_dir=None) -> CrushResult | None:
     """Crush one grain between platens: the API the campaign driver calls.
 
     Parameters
@@ -840,9 +840,16 @@ def crush(scene: Scene, mesh=None, hooks=(), max_steps: int | None = None, comm=
     max_steps : cap on the number of steps (default: the scene's stop criterion)
     comm, partition : split the grain over the ranks of ``comm`` (see :func:`build_stepper`);
         collective, the result on rank 0 and None elsewhere
+    out_dir : also write every output of the run there, as ``hpcfdem crush --out``
+        (:func:`hpcfdem.fdem.output.write_crush_outputs`), aborted runs included
     """
     stepper = build_stepper(scene, mesh, comm, partition)
     try:
-        return run(stepper, max_steps=max_steps, hooks=hooks)
+        result = run(stepper, max_steps=max_steps, hooks=hooks)
+        if out_dir is not None:
+            from .output import write_crush_outputs
+
+            write_crush_outputs(result, stepper, out_dir, scene)
+        return result
     finally:
         stepper.free()

@@ -57,6 +57,20 @@ def test_coordinator_hands_out_largest_first_with_fit_affinity():
     assert not keys0 & keys1                 # no fit is needed on both ranks
 
 
+def test_coarse_first_hands_out_level_by_level():
+    cfg = _cfg()
+    tasks = build_tasks(cfg, GRAINS)
+    c = Coordinator(tasks, [0, 1], "dynamic", total=len(tasks), already=0,
+                    order="coarse_first")
+    got = []
+    while (t := c.next_for(len(got) % 2)) is not None:
+        got.append(t)
+    assert sorted(t.index for t in got) == list(range(len(tasks)))
+    assert [t.level for t in got] == sorted(t.level for t in got)
+    for split in static_assignment(tasks, 2, "coarse_first"):
+        assert [t.level for t in split] == sorted(t.level for t in split)
+
+
 def test_static_assignment_balances_whole_keys():
     cfg = _cfg()
     tasks = build_tasks(cfg, GRAINS)

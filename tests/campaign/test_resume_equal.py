@@ -11,7 +11,7 @@ from hpcfdem.campaign.store import read_campaign
 
 JOB = {"name": "resume", "stage": "shape",
        "grains": [{"dataset": "ellipsoids", "count": 2}],
-       "shape": {"levels": [80, 320], "nmax": 6},
+       "shape": {"levels": [80, 320], "nmax": 6, "refit_degrees": [2, 4]},
        "store": {"curve_points": 11, "raw_points": 100},
        "schedule": {"progress_every_s": 0.0}}
 
@@ -51,7 +51,8 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path):
     a, b = read_campaign(whole), read_campaign(part)
     # the two runs were scheduled differently: a fit reused in one was fitted in the other
     assert (a["meta/fit_reused"] != b["meta/fit_reused"]).any()
-    assert np.isfinite(a["shapes/nmax_rms_dist"][:, 1:]).all()
+    assert np.isfinite(a["shapes/nmax_rms_dist"][:, [2, 4, 6]]).all()
+    assert np.isfinite(a["shapes/nmax_indices"][:, [2, 4, 6]]).all()
     report = compare_campaigns(a, b)
     assert len(report) > 30
     assert [(k, why) for k, ok, why in report if not ok] == []

@@ -45,7 +45,7 @@ def _run(tmp_path, stage, **kw):
     cfg = campaign_from_dict({
         "name": "stages", "stage": stage,
         "grains": [{"dataset": "ellipsoids", "count": 1}],
-        "shape": {"levels": [80], "nmax": 6},
+        "shape": {"levels": [80], "nmax": 6, "refit_degrees": [3]},
         "crush": {"max_displacement_m": 1.0e-6},
         "store": {"curve_points": 11, "raw_points": 1000}, **kw,
     })
@@ -74,6 +74,39 @@ def test_shape_stage_through_the_driver(tmp_path):
     assert d["meta/variant"][1] == "cartesian"
     assert d["shapes/fit"][1, FIT_COLUMNS.index("param_time_s")] > 0
     assert d["shapes/fit"][1, FIT_COLUMNS.index("flipped_faces")] == 0
+    assert (d["shapes/valid"] == 1).all()
+
+
+def test_shape_stage_stores_refits_and_the_source_reference(tmp_path):
+    """Fig. 3's data: the indices of a refit at each listed degree (at 1280 triangles)
+    against the source surface's own indices, stored by every task."""
+    d = _run(tmp_path, "shape")
+    axes, _ = synthetic_ellipsoid(0)
+    vol = 4 / 3 * np.pi * np.prod(axes)
+    ref = dict(zip(d["grains/indices@columns"], d["grains/indices"][0], strict=True))
+    assert ref["volume_m3"] == pytest.approx(vol, rel=0.01)   # 1280-face ellipsoid
+    assert ref["elongation"] == pytest.approx(axes[1] / axes[0], rel=0.01)
+    assert 0 < ref["roundness"] <= 1
+    assert d["grains/area_pdf"][0].sum() > 0 and d["grains/valence_hist"][0].sum() == 642
+    cols = d["shapes/nmax_indices@columns"]
+    assert d["shapes/nmax_rms_dist@method"] == "refit"
+    for r in range(2):
+        refits = d["shapes/nmax_indices"][r]
+        done = np.isfinite(refits[:, cols.index("volume_m3")])
+        assert list(np.flatnonzero(done)) == [3, 6]             # the listed degree + nmax
+        assert np.isfinite(d["shapes/nmax_rms_dist"][r, [3, 6]]).all()
+        err = [abs(refits[n, cols.index("volume_m3")] / ref["volume_m3"] - 1) for n in (3, 6)]
+        assert err[1] <= err[0] + 1e-3 and err[1] < 0.03      # degree 6 closer than 3
+
+
+def test_fields_grains_write_their_crush_outputs(tmp_path):
+    d = _run(tmp_path, "full", store={"curve_points": 11, "raw_points": 1000,
+                                      "fields_grains": ["ell-000"]})
+    for r in range(2):
+        rel = d["meta/fields_dir"][r]
+        assert rel == f"c_fields/ell-000_{d['meta/variant'][r]}_80"
+        assert (tmp_path / rel / "fields.vtu").is_file()
+        assert (tmp_path / rel / "summary.json").is_file()
 
 
 def test_crush_stage_through_the_driver(tmp_path):

@@ -14,6 +14,7 @@ from hpcfdem.campaign.tasks import (
     predicted_cost,
     shape_key,
     shard_tasks,
+    subset_grains,
     task_list_digest,
 )
 from hpcfdem.errors import ConfigError
@@ -122,3 +123,32 @@ def test_group_flag_marks_large_tasks():
     cfg = campaign_from_dict({"schedule": {"group_ranks": 2, "group_min_level": 1280}})
     tasks = build_tasks(cfg, PAPER_GRAINS[:1])
     assert {t.level for t in tasks if t.group} == {1280, 5120}
+
+
+def test_subset_levels_run_a_seeded_subset_of_each_data_set():
+    cfg = campaign_from_dict({"shape": {"levels": [80, 5120], "subset_levels": [5120],
+                                        "subset_per_dataset": 8, "subset_seed": 3}})
+    tasks = build_tasks(cfg, PAPER_GRAINS)
+    fine = {t.grain_index for t in tasks if t.level == 5120}
+    assert len(fine) == 16 and fine == subset_grains(cfg, PAPER_GRAINS)
+    assert sum(1 for g in fine if g < 82) == 8          # 8 of lbs82, 8 of frag46
+    assert len(tasks) == 128 * 2 + 16 * 2
+    assert [t.index for t in tasks] == list(range(len(tasks)))
+    assert {t.grain_index for t in tasks if t.level == 80} == set(range(128))
+    # the draw is the seed's: the same seed the same grains, another seed others
+    again = build_tasks(cfg, PAPER_GRAINS)
+    assert task_list_digest(again) == task_list_digest(tasks)
+    other = campaign_from_dict({"shape": {"levels": [80, 5120], "subset_levels": [5120],
+                                          "subset_seed": 4}})
+    assert subset_grains(other, PAPER_GRAINS) != fine
+    with pytest.raises(ConfigError):
+        campaign_from_dict({"shape": {"levels": [80], "subset_levels": [5120]}})
+    with pytest.raises(ConfigError):
+        campaign_from_dict({"shape": {"nmax": 6, "refit_degrees": [7]}})
+
+
+def test_local_paper_campaign_is_800_tasks_coarse_first():
+    cfg = load_campaign(ROOT / "jobs" / "paper_local.toml")
+    tasks = build_tasks(cfg, PAPER_GRAINS)
+    assert len(tasks) == 128 * 2 * 3 + 16 * 2
+    assert cfg.schedule.order == "coarse_first"
