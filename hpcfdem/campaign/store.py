@@ -3,7 +3,8 @@
 Layout (T tasks in this file, G grains, P curve points, R raw points, V variants,
 L levels, K shape indices; every per-task dataset has the task row first)::
 
-    /            attrs: layout, name, config_json, task_digest, n_tasks_total, shard,
+    /            attrs: layout, name, config_json, task_digest, dataset_builds (JSON: data
+                        set → build key of its grain cache), n_tasks_total, shard,
                         hpcfdem_version, git_hash, python, host, machine, created_utc
     /meta        task_index (T,) i8    global task index (= row unless a shard file)
                  dataset, grain, variant (T,) S   grain_index, level, nmax (T,) i4
@@ -234,6 +235,17 @@ def _config_json(cfg: CampaignConfig) -> str:
     return json.dumps(to_dict(cfg), sort_keys=True)
 
 
+def dataset_builds(datasets) -> str:
+    """JSON {data set: build key} of the bundled data sets among ``datasets``: the key of
+    their grain cache (:func:`hpcfdem.shapes.datasets.cache_key`, over the procedure, its
+    code version and the input files), so a file is never resumed on other grains of
+    the same names. Synthetic sets have no build."""
+    from ..shapes.datasets import cache_key, dataset_names
+
+    known = set(dataset_names())
+    return json.dumps({d: cache_key(d)[:16] for d in sorted(datasets) if d in known})
+
+
 def create_store(path, cfg: CampaignConfig, tasks: list[Task], grains: list[tuple[str, str]],
                  comm, shard: tuple[int, int] = (0, 1), n_tasks_total: int | None = None):
     """Create the campaign file collectively on every rank of ``comm``.
@@ -265,6 +277,7 @@ def create_store(path, cfg: CampaignConfig, tasks: list[Task], grains: list[tupl
         f.attrs["name"] = cfg.name
         f.attrs["config_json"] = _config_json(cfg)
         f.attrs["task_digest"] = task_list_digest(tasks)
+        f.attrs["dataset_builds"] = dataset_builds({t.dataset for t in tasks})
         f.attrs["n_tasks_total"] = int(n_tasks_total if n_tasks_total is not None else len(tasks))
         f.attrs["shard"] = f"{shard[0]}/{shard[1]}"
         for k, v in prov.items():
@@ -320,6 +333,12 @@ def open_store(path, cfg: CampaignConfig, tasks: list[Task], comm,
         problem = f"layout {f.attrs.get('layout')!r}, expected {LAYOUT!r}"
     elif f.attrs.get("task_digest") != task_list_digest(tasks):
         problem = "it was made for a different task list (grains, variants, levels or nmax)"
+    elif ("dataset_builds" in f.attrs      # (files of the first layout-3 runs lack it)
+          and f.attrs["dataset_builds"] != dataset_builds({t.dataset for t in tasks})):
+        problem = (f"its grains were built by another version of the data sets (builds "
+                   f"{f.attrs.get('dataset_builds')}, now "
+                   f"{dataset_builds({t.dataset for t in tasks})}); its results would "
+                   "mix two grain sets: write a new file")
     elif f.attrs.get("shard") != f"{shard[0]}/{shard[1]}":
         problem = f"it is shard {f.attrs.get('shard')}, not {shard[0]}/{shard[1]}"
     else:

@@ -155,3 +155,20 @@ def test_xdmf_references_finished_surfaces(tmp_path, comm):
     text = write_xdmf(tmp_path / "c.h5").read_text()
     assert text.count("<Grid Name=\"t") == 1 and "t0001_ell-000_spherical_320" in text
     assert "c.h5:/meshes/faces" in text and 'NumberOfElements="80"' in text
+
+
+def test_resume_refuses_a_file_of_another_data_set_build(tmp_path, comm, monkeypatch):
+    """Grains keep their names when a data set is rebuilt by a new procedure: the build
+    key, not the name, says whether a file's rows belong to today's grains."""
+    import hpcfdem.shapes.datasets as ds
+
+    grains = [("lbs82", "os20003"), ("lbs82", "os20004")]
+    cfg = _cfg(grains=[{"dataset": "lbs82", "count": 2}])
+    tasks = build_tasks(cfg, grains)
+    create_store(tmp_path / "c.h5", cfg, tasks, grains, comm).close()
+    with h5py.File(tmp_path / "c.h5", "r") as f:
+        assert json.loads(f.attrs["dataset_builds"]) == {"lbs82": ds.cache_key("lbs82")[:16]}
+    open_store(tmp_path / "c.h5", cfg, tasks, comm).close()
+    monkeypatch.setattr(ds, "CODE_VERSION", "another procedure")
+    with pytest.raises(StoreError, match="another version of the data sets"):
+        open_store(tmp_path / "c.h5", cfg, tasks, comm)
