@@ -99,7 +99,7 @@ def merge_shards(shards, out, virtual: bool = False) -> dict:
                 and k not in ("crush/disp_grid", "meta/task_index", "meta/runs")
                 and shape[0] == T]
     table = {"meta/dataset", "meta/grain", "meta/variant", "meta/grain_index",
-             "meta/level", "meta/nmax", "meta/predicted_cost_s"}
+             "meta/level", "meta/nmax", "meta/predicted_cost_s", "meta/size_m"}
     runs = []
     with h5py.File(out, "w") as f:
         for name, (shape, dtype, fill) in schema.items():

@@ -46,7 +46,7 @@ from ..errors import ConfigError, GrainFileError, MeshError, SimulationError
 from ..fdem.results import CAMPAIGN_FIELDS
 from ..shapes.surface import Surface, enclosed_volume, equivalent_diameter, surface_area
 from .store import AREA_BINS, HEIGHT_BINS, VALENCE_MAX, TaskResult
-from .tasks import CampaignConfig, Task, level_k
+from .tasks import REFERENCE_SIZE_M, CampaignConfig, Task, level_k
 
 SYNTHETIC = "ellipsoids"
 E_QUARTZ, NU_QUARTZ = 94.4e9, 0.118          # the study's quartz (FDEM-core defaults)
@@ -129,7 +129,7 @@ class StageContext:
         self.n_fits = 0
         self._surfaces: dict[str, list[Surface]] = {}
         self._stars: dict[int, tuple[int, float]] = {}
-        self._scene = None
+        self._scenes: dict = {}
         self.checkpoint = _no_checkpoint
 
     def star(self, gi: int, test) -> tuple[int, float]:
@@ -164,6 +164,8 @@ class StageContext:
 
         root = Path(self.fields_root)
         rel = f"{root.name}/{task.grain}_{task.variant}_{task.level}"
+        if len(self.cfg.crush.sizes_m) > 1:
+            rel += f"_{task.size_m * 1e3:g}mm"
         return root.parent / rel, rel
 
     def surface(self, gi: int) -> Surface:
@@ -190,11 +192,11 @@ class StageContext:
                 for gs in self.cfg.grains if gs.dataset == dataset]
         return None if not ends or None in ends else max(ends)
 
-    def scene(self):
-        """The FDEM scene of the campaign (read once)."""
-        if self._scene is None:
-            self._scene = _load_scene(self.cfg)
-        return self._scene
+    def scene(self, size_m: float = REFERENCE_SIZE_M):
+        """The FDEM scene of the campaign for a grain of ``size_m`` (read once per size)."""
+        if size_m not in self._scenes:
+            self._scenes[size_m] = _load_scene(self.cfg, size_m)
+        return self._scenes[size_m]
 
 
 def _no_checkpoint(res: TaskResult, stage: str) -> None:
@@ -292,7 +294,8 @@ def _synthetic_task(task: Task, ctx: StageContext, res: TaskResult) -> TaskResul
     res.stats["stage"] = "synthetic"
     orig = ctx.surface(task.grain_index)
     _check_surface(orig)
-    axes = np.asarray(orig.meta["semi_axes_m"])
+    # the ellipsoids are about 1 mm: a size axis scales them by size / 1 mm
+    axes = np.asarray(orig.meta["semi_axes_m"]) * (task.size_m / REFERENCE_SIZE_M)
     u, f = icosphere(level_k(task.level))
     s = Surface(u * axes, f, name=orig.name)
     res.vertices, res.faces = s.vertices, s.faces
@@ -301,7 +304,8 @@ def _synthetic_task(task: Task, ctx: StageContext, res: TaskResult) -> TaskResul
                        elongation=axes[1] / axes[0], flatness=axes[2] / axes[1])
     res.area_pdf, res.height_pdf, res.valence_hist = surface_quality(s.vertices, s.faces)
     res.star_shaped = 1
-    res.fit = {"volume_error": float(res.indices["volume_m3"] / orig.volume - 1.0)}
+    res.fit = {"volume_error": float(res.indices["volume_m3"] / orig.volume
+                                     / (task.size_m / REFERENCE_SIZE_M) ** 3 - 1.0)}
     res.timings["shape_s"] = time.perf_counter() - t0
     ctx.checkpoint(res, "crush")
     if orig.name in ctx.cfg.synthetic.crash:
@@ -309,7 +313,7 @@ def _synthetic_task(task: Task, ctx: StageContext, res: TaskResult) -> TaskResul
     t1 = time.perf_counter()
     # Hertz curve of the equivalent sphere, computed in chunks with the configured delay
     n = 2000
-    disp = np.linspace(0.0, ctx.cfg.crush.max_displacement_m, n)
+    disp = np.linspace(0.0, ctx.cfg.crush.travel_m(task.size_m), n)
     force = np.empty(n)
     chunks = 20
     for c in range(chunks):
@@ -466,22 +470,23 @@ def _shape_stage(task: Task, ctx: StageContext, res: TaskResult) -> Surface:
     return surf
 
 
-def _mesh_stage(surf: Surface, res: TaskResult):
+def _mesh_stage(surf: Surface, res: TaskResult, size_m: float = REFERENCE_SIZE_M):
     from ..meshing.tets import mesh_surface, normalise_grain
 
     t0 = time.perf_counter()
-    mesh = normalise_grain(mesh_surface(surf), equivalent_diameter=1e-3, orient=True)
+    mesh = normalise_grain(mesh_surface(surf), equivalent_diameter=size_m, orient=True)
     res.mesh = {"n_tets": len(mesh.tets), "n_nodes": len(mesh.points)}
     res.tet_quality = tet_quality(mesh.points, mesh.tets)
     res.timings["mesh_s"] = time.perf_counter() - t0
     return mesh
 
 
-def _load_scene(cfg: CampaignConfig):
-    """The FDEM scene: cfg.crush.scene (or the defaults) + overrides + the travel."""
+def _load_scene(cfg: CampaignConfig, size_m: float = REFERENCE_SIZE_M):
+    """The FDEM scene: cfg.crush.scene (or the defaults) + overrides + the travel of a
+    grain of ``size_m``."""
     from ..fdem.scene import load_scene
 
-    over = [*cfg.crush.overrides, f"platens.max_displacement={cfg.crush.max_displacement_m!r}"]
+    over = [*cfg.crush.overrides, f"platens.max_displacement={cfg.crush.travel_m(size_m)!r}"]
     return load_scene(cfg.crush.scene or None, over)
 
 
@@ -491,12 +496,12 @@ def _crush_stage(task: Task, ctx: StageContext, mesh, res: TaskResult, comm) -> 
 
     out_dir, rel = ctx.fields_dir(task)
     if comm.Get_size() > 1:
-        out = crush(ctx.scene(), mesh, comm=comm, out_dir=out_dir)
+        out = crush(ctx.scene(task.size_m), mesh, comm=comm, out_dir=out_dir)
         if out is None:                       # not the group's first rank
             return
         res.stats["crush_ranks"] = comm.Get_size()
     else:
-        out = crush(ctx.scene(), mesh, out_dir=out_dir)
+        out = crush(ctx.scene(task.size_m), mesh, out_dir=out_dir)
     res.fields_dir = rel
     res.disp = np.asarray(out.curve["disp_m"], float)
     # the mean of both platens: the top platen alone also carries the grain's inertia
@@ -539,7 +544,7 @@ def run_task(task: Task, ctx: StageContext, comm, res: TaskResult) -> TaskResult
         try:
             surf = _shape_stage(task, ctx, res)
             ctx.checkpoint(res, "mesh")
-            mesh = _mesh_stage(surf, res)
+            mesh = _mesh_stage(surf, res, task.size_m)
         except Exception as exc:
             if not group:
                 raise

@@ -8,7 +8,8 @@ L levels, K shape indices; every per-task dataset has the task row first)::
                         hpcfdem_version, git_hash, python, host, machine, created_utc
     /meta        task_index (T,) i8    global task index (= row unless a shard file)
                  dataset, grain, variant (T,) S   grain_index, level, nmax (T,) i4
-                 predicted_cost_s (T,) f8
+                 predicted_cost_s (T,) f8   size_m (T,) f8 [m], only with a size axis
+                 (crush.sizes_m; read_campaign gives 1 mm for every row otherwise)
                  done (T,) u1          1 only after every row of the task is on disk
                  status (T,) i1        0 pending, 1 ok, 2 failed
                  error (T,) S512       the failure (type: message), '' if ok
@@ -79,7 +80,7 @@ import numpy as np
 
 from ..errors import StoreError
 from ..fdem.results import CAMPAIGN_FIELDS
-from .tasks import CampaignConfig, Task, task_list_digest
+from .tasks import REFERENCE_SIZE_M, CampaignConfig, Task, task_list_digest
 
 LAYOUT = "hpcfdem-campaign/3"
 INDEX_COLUMNS = (
@@ -208,6 +209,8 @@ def _schema(cfg: CampaignConfig, n_tasks: int, n_grains: int) -> dict[str, tuple
     }
     for name in ("t_start_unix", "wall_s", "shape_s", "mesh_s", "crush_s"):
         sch[f"meta/{name}"] = ((T,), f8, nan)
+    if tuple(cfg.crush.sizes_m) != (REFERENCE_SIZE_M,):   # the size axis, when there is one
+        sch["meta/size_m"] = ((T,), f8, nan)
     return sch
 
 
@@ -282,7 +285,8 @@ def create_store(path, cfg: CampaignConfig, tasks: list[Task], grains: list[tupl
         f.attrs["shard"] = f"{shard[0]}/{shard[1]}"
         for k, v in prov.items():
             f.attrs[k] = v
-        grid = np.linspace(0.0, cfg.crush.max_displacement_m, cfg.store.curve_points)
+        grid = np.linspace(0.0, max(cfg.crush.travel_m(d) for d in cfg.crush.sizes_m),
+                           cfg.store.curve_points)
         if comm.Get_rank() == 0:
             _write_task_table(f, tasks)
             f["crush/disp_grid"][:] = grid
@@ -311,6 +315,8 @@ def _write_task_table(f, tasks: list[Task]) -> None:
     f["meta/level"][:] = np.array([t.level for t in tasks], np.int32)
     f["meta/nmax"][:] = np.array([t.nmax for t in tasks], np.int32)
     f["meta/predicted_cost_s"][:] = np.array([t.cost for t in tasks])
+    if "meta/size_m" in f:
+        f["meta/size_m"][:] = np.array([t.size_m for t in tasks])
 
 
 def open_store(path, cfg: CampaignConfig, tasks: list[Task], comm,
@@ -653,6 +659,7 @@ def read_campaign(path) -> dict:
         out["shapes/nmax_rms_dist@method"] = str(f["shapes/nmax_rms_dist"].attrs["method"])
         out["weibull@variants"] = tuple(json.loads(f["weibull"].attrs["variants"]))
         out["weibull@levels"] = tuple(json.loads(f["weibull"].attrs["levels"]))
+    out.setdefault("meta/size_m", np.full(out["meta/done"].shape[0], REFERENCE_SIZE_M))
     for k, v in list(out.items()):
         if isinstance(v, np.ndarray) and v.dtype.kind == "S":
             out[k] = np.char.decode(v, "utf-8", "replace")

@@ -55,6 +55,7 @@ from ..errors import ConfigError
 
 VARIANTS = ("spherical", "cartesian")
 LEVELS = (80, 320, 1280, 5120)
+REFERENCE_SIZE_M = 1.0e-3     # the study's grains: scaled to a 1 mm equivalent sphere
 
 
 @dataclass(frozen=True)
@@ -128,17 +129,30 @@ class CrushConfig:
     enabled     : false runs the shape stage only
     scene       : scene TOML giving material and loading ('' = the FDEM defaults)
     overrides   : ``key=value`` overrides of scene keys (as ``hpcfdem crush --set``)
-    max_displacement_m : platen travel at which the crush stops [m] (0.06 mm in the study)
+    max_displacement_m : platen travel at which the crush of a grain of the reference
+                  size (1 mm) stops [m] (0.06 mm in the study)
+    sizes_m     : equivalent diameters the grains are scaled to [m] (the size axis:
+                  every grain × variant × level is crushed at each size); a grain of
+                  size d travels max_displacement_m · d / 1 mm, the same nominal strain
     """
 
     enabled: bool = True
     scene: str = ""
     overrides: tuple[str, ...] = ()
     max_displacement_m: float = 6.0e-5
+    sizes_m: tuple[float, ...] = (REFERENCE_SIZE_M,)
 
     def __post_init__(self):
         if not self.max_displacement_m > 0:
             raise ValueError("crush.max_displacement_m must be > 0")
+        if not self.sizes_m or any(not d > 0 for d in self.sizes_m) or len(
+                set(self.sizes_m)) != len(self.sizes_m):
+            raise ValueError(f"crush.sizes_m {list(self.sizes_m)}: expected distinct sizes "
+                             "> 0 [m]")
+
+    def travel_m(self, size_m: float) -> float:
+        """Platen travel [m] of a grain of equivalent diameter ``size_m`` [m]."""
+        return self.max_displacement_m * (size_m / REFERENCE_SIZE_M)
 
 
 @dataclass(frozen=True)
@@ -277,7 +291,7 @@ class CampaignConfig:
 
 @dataclass(frozen=True)
 class Task:
-    """One crush: grain × variant × level, with its row ``index`` in the campaign file."""
+    """One crush: grain × variant × level (× size), with its row ``index`` in the file."""
 
     index: int
     grain_index: int
@@ -288,6 +302,7 @@ class Task:
     nmax: int
     cost: float
     group: bool = False
+    size_m: float = REFERENCE_SIZE_M
 
 
 def campaign_from_dict(data: dict, source: str = "campaign") -> CampaignConfig:
@@ -317,15 +332,17 @@ def predicted_tets(cfg: CampaignConfig, level: int) -> float:
     return cfg.cost.tets_per_tri15 * level**1.5
 
 
-def predicted_cost(cfg: CampaignConfig, variant: str, level: int) -> float:
-    """Predicted wall seconds of one task on one rank (module docstring formula)."""
+def predicted_cost(cfg: CampaignConfig, variant: str, level: int,
+                   size_m: float = REFERENCE_SIZE_M) -> float:
+    """Predicted wall seconds of one task on one rank (module docstring formula; the
+    steps grow with the travel of a grain of ``size_m``)."""
     c = cfg.cost
     shape = c.shape_spherical_s if variant == "spherical" else c.shape_cartesian_s
     tets = predicted_tets(cfg, level)
     shape += c.mesh_s_per_tet * tets
     if cfg.stage == "shape" or not cfg.crush.enabled:
         return shape
-    steps = cfg.crush.max_displacement_m / c.displacement_per_step_m
+    steps = cfg.crush.travel_m(size_m) / c.displacement_per_step_m
     return shape + c.s_per_element_step * (1.0 + c.interfaces_per_tet) * tets * steps
 
 
@@ -353,8 +370,8 @@ def subset_grains(cfg: CampaignConfig, grains: list[tuple[str, str]]) -> set[int
 def build_tasks(cfg: CampaignConfig, grains: list[tuple[str, str]]) -> list[Task]:
     """The task list for the grains ``[(dataset, name), ...]`` in campaign order.
 
-    Task ``index`` runs grain-major, then variant, then level (module docstring); a
-    level of ``shape.subset_levels`` is listed only for the grains of
+    Task ``index`` runs grain-major, then variant, then level, then size (module
+    docstring); a level of ``shape.subset_levels`` is listed only for the grains of
     :func:`subset_grains`.
     """
     tasks = []
@@ -369,11 +386,13 @@ def build_tasks(cfg: CampaignConfig, grains: list[tuple[str, str]]) -> list[Task
                     and cfg.schedule.group_min_level > 0
                     and level >= cfg.schedule.group_min_level
                 )
-                tasks.append(Task(
-                    index=len(tasks), grain_index=gi, dataset=dataset, grain=name,
-                    variant=variant, level=level, nmax=cfg.shape.nmax,
-                    cost=predicted_cost(cfg, variant, level), group=group,
-                ))
+                for size in cfg.crush.sizes_m:
+                    tasks.append(Task(
+                        index=len(tasks), grain_index=gi, dataset=dataset, grain=name,
+                        variant=variant, level=level, nmax=cfg.shape.nmax,
+                        cost=predicted_cost(cfg, variant, level, size), group=group,
+                        size_m=float(size),
+                    ))
     return tasks
 
 
@@ -383,10 +402,14 @@ def shape_key(task: Task) -> tuple[int, str]:
 
 
 def task_list_digest(tasks: list[Task]) -> str:
-    """16 hex digits identifying the task list (grain, variant, level, nmax per row)."""
+    """16 hex digits identifying the task list (grain, variant, level, nmax, size per
+    row; the size only where it is not the reference 1 mm, so that the digests of
+    single-size lists are those of the lists before the size axis)."""
     h = hashlib.sha256()
     for t in tasks:
-        h.update(f"{t.index}:{t.dataset}:{t.grain}:{t.variant}:{t.level}:{t.nmax};".encode())
+        size = "" if t.size_m == REFERENCE_SIZE_M else f":{t.size_m!r}"
+        h.update(f"{t.index}:{t.dataset}:{t.grain}:{t.variant}:{t.level}:{t.nmax}{size};"
+                 .encode())
     return h.hexdigest()[:16]
 
 

@@ -60,14 +60,14 @@ def _plt():
 
 def _validity(d: dict) -> tuple[np.ndarray, np.ndarray]:
     """(known, valid) (T,) bool of the finished tasks' SH surfaces: ``shapes/valid``
-    (1 valid, 0 invalid, −1 not checked) when the file has it, else the ``valid`` field of
-    ``shapes/stats_json``."""
+    (1 valid, 0 invalid, −1 not checked), and for rows it does not give, the ``valid``
+    field of ``shapes/stats_json``."""
     done = d["meta/done"] == 1
-    if "shapes/valid" in d:
-        v = np.asarray(d["shapes/valid"])
-        return done & (v >= 0), done & (v == 1)
-    known, valid = np.zeros(done.shape, bool), np.zeros(done.shape, bool)
+    v = np.asarray(d.get("shapes/valid", np.full(done.shape, -1)))
+    known, valid = v >= 0, v == 1
     for r, text in enumerate(d["shapes/stats_json"]):
+        if known[r]:
+            continue
         try:
             st = json.loads(text) if text else {}
         except ValueError:
@@ -85,10 +85,23 @@ def load(path) -> dict:
     import h5py
 
     from ..campaign.store import CRUSH_COLUMNS, read_campaign
+    from ..campaign.tasks import REFERENCE_SIZE_M
 
     d = read_campaign(path)
-    d["ok"] = (d["meta/done"] == 1) & (d["meta/status"] == 1)
+    # an optional dataset a stage never filled (e.g. no refits in a synthetic campaign)
+    # is absent for the report: said "not in this file", never drawn from NaN
+    for name in ("shapes/nmax_indices", "grains/indices", "grains/area_pdf",
+                 "grains/height_pdf", "meta/fields_dir"):
+        a = d.get(name)
+        if a is not None and not (np.isfinite(a).any() if a.dtype.kind == "f"
+                                  else (a != "").any()):
+            del d[name]
+    d["ok_all_sizes"] = (d["meta/done"] == 1) & (d["meta/status"] == 1)
+    # with a size axis every other figure is the study's, of the 1 mm grains
+    d["ok"] = d["ok_all_sizes"] & np.isclose(d["meta/size_m"], REFERENCE_SIZE_M)
     d["valid_known"], d["valid"] = _validity(d)
+    d["valid"] &= np.isclose(d["meta/size_m"], REFERENCE_SIZE_M)
+    d["sizes_m"] = tuple(sorted(set(np.round(d["meta/size_m"], 12).tolist())))
     cfg = d["attrs"]["config"]
     d["variants"] = tuple(cfg["shape"]["variants"])
     d["levels"] = tuple(cfg["shape"]["levels"])
@@ -270,6 +283,8 @@ def make_report(path, out, spheres=(), fields=(), grain: str | None = None,
                                       out / "fragments_vs_level.png")
     figs["peak"] = plot_vs_level(d, "peak_force_N", "peak force [N]",
                                  out / "peak_force_vs_level.png")
+    if len(d["sizes_m"]) > 1:
+        figs["size"], size_rows = study.plot_size_effect(d, out / "size_effect.png")
     files = list(figs.values())
     claims = claims_table(d, sph, fld)
     res_path = Path(results) if results else out / "results.md"
@@ -301,6 +316,16 @@ def make_report(path, out, spheres=(), fields=(), grain: str | None = None,
             f"{_fmt(r['peak_error'], '{:.1%}')} | {_fmt(r['stiffness_N_per_m'])} | "
             f"{_fmt(r['stiffness_error'], '{:.1%}')} | {_fmt(r['fragments'])} | "
             f"{_fmt(r['task_wall_s'])} | {_fmt(r['crush_wall_s'])} |")
+    if "size" in figs:
+        lines += ["", "## Size effect", "",
+                  "Mean peak force of the valid crushes per equivalent diameter, beside "
+                  "McDowell's means for quartz sand.", "",
+                  "| variant | level | size [mm] | crushes | mean peak [N] | mean σ = F/d² "
+                  "[MPa] | McDowell [N] |", "|---|---|---|---|---|---|---|"]
+        for r in size_rows:
+            lines.append(f"| {r['variant']} | {r['level']} | {r['size_m'] * 1e3:g} | "
+                         f"{r['n']} | {_fmt(r['mean_peak_N'])} | "
+                         f"{_fmt(r['mean_strength_Pa'] / 1e6)} | {_fmt(r['mcdowell_N'])} |")
     lines += ["", f"The crushing-strength Weibull fits and the study's claims: "
               f"`{res_path.name}`."]
     runs = a.get("runs", [])

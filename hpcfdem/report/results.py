@@ -140,6 +140,9 @@ def write_results(path, d: dict, h5path, *, claims, counts, figures: dict, stren
         "curves": "every crushed grain's curve: crush/force on crush/disp_grid",
         "fragments": "fragments per level: crush/summary n_fragments",
         "peak": "peak force per level: crush/summary peak_force_N",
+        "size": "beyond the study, mean peak force against grain size (crush.sizes_m) "
+                "against McDowell's 33 / 59 / 149 N at 0.5 / 1 / 2 mm: meta/size_m, "
+                "crush/summary peak_force_N",
     }
     lines += ["", "## Figures", ""]
     lines += [f"- [{Path(p).name}]({rel[k]}): {what[k]}" for k, p in figures.items()]

@@ -22,6 +22,8 @@ only.
   raw series of ``crush/raw_disp``, ``crush/raw_force``).
 * :func:`plot_strength`  Weibull plot of the crushing strength σ = F_peak/d² per level and
   variant against McDowell's 1 mm quartz (m = 3.3, mean 59 N over (1 mm)²).
+* :func:`plot_size_effect`  beyond the study: mean peak force against grain size (a
+  campaign with ``crush.sizes_m``) against McDowell's 33 / 59 / 149 N at 0.5 / 1 / 2 mm.
 
 Public
 ------
@@ -32,7 +34,9 @@ nmax_errors(d)                     the Fig. 3 numbers: method, degrees, mean err
 quality_metrics(area_pdf, height_pdf, valence)   std n_A, mean |n_H − 1|, valence-6 share
 pick_grain(d, name)                the grain of Fig. 7
 fluctuation(disp, force)           excess variation of the force before its peak
+MCDOWELL_SIZE_MEANS                McDowell's mean crushing force per grain size
 plot_fig3 ... plot_fig7, plot_strength   one PNG each
+size_effect(d), plot_size_effect(d, path)  mean peak and strength per size
 """
 
 from __future__ import annotations
@@ -47,6 +51,8 @@ INDEX_KEYS = ("aspect_ratio", "roundness", "sphericity", "convexity")
 INDEX_LABELS = {"aspect_ratio": "Ar", "roundness": "R", "sphericity": "S", "convexity": "CX"}
 MCDOWELL_MODULUS = 3.3     # Weibull modulus of 1 mm quartz sand crushing strength (McDowell)
 MCDOWELL_MEAN_N = 59.0     # mean crushing force of 1 mm quartz grains [N] (McDowell)
+# McDowell's mean crushing forces of quartz sand grains by size, (d [m], F [N])
+MCDOWELL_SIZE_MEANS = ((0.5e-3, 33.0), (1.0e-3, 59.0), (2.0e-3, 149.0))
 DPI = 90
 
 
@@ -435,3 +441,68 @@ def plot_strength(d: dict, path: Path) -> tuple[Path, list[dict]]:
         a.set_ylabel("ln ln(1/P_s)")
         a.legend(fontsize=6)
     return _save(fig, plt, path), fits
+
+
+def size_effect(d: dict) -> list[dict]:
+    """Mean peak force and strength per variant × level × size of the valid crushes.
+
+    Rows: variant, level, size_m [m], n (crushes), mean_peak_N, mean_strength_Pa
+    (σ = F/d², d the initial platen gap) and mcdowell_N (McDowell's mean at that size,
+    :data:`MCDOWELL_SIZE_MEANS`, NaN at other sizes).
+    """
+    known = dict(MCDOWELL_SIZE_MEANS)
+    rows = []
+    ok = d["ok_all_sizes"] & _valid_any_size(d)
+    for v in d["variants"]:
+        for lv in d["levels"]:
+            for size in d["sizes_m"]:
+                sel = (ok & (d["meta/variant"] == v) & (d["meta/level"] == lv)
+                       & np.isclose(d["meta/size_m"], size))
+                f = d["crush:peak_force_N"][sel]
+                st = d["crush:strength_Pa"][sel]
+                good = np.isfinite(f)
+                if not good.any():
+                    continue
+                mc = next((n for s_, n in known.items() if math.isclose(s_, size)), math.nan)
+                rows.append({"variant": v, "level": int(lv), "size_m": float(size),
+                             "n": int(good.sum()), "mean_peak_N": float(f[good].mean()),
+                             "mean_strength_Pa": float(np.nanmean(st[good])),
+                             "mcdowell_N": mc})
+    return rows
+
+
+def _valid_any_size(d: dict) -> np.ndarray:
+    """(T,) bool: the task's SH surface was not found invalid (any size)."""
+    if "shapes/valid" in d:
+        return np.asarray(d["shapes/valid"]) != 0
+    return np.ones(d["meta/done"].shape, bool)
+
+
+def plot_size_effect(d: dict, path) -> tuple[Path, list[dict]]:
+    """Mean peak force against grain size per variant and level (log–log), with
+    McDowell's means and the line F ∝ d² of a size-independent strength through the
+    1 mm value. Returns (path, :func:`size_effect` rows)."""
+    plt = _plt()
+    rows = size_effect(d)
+    fig, ax = plt.subplots(figsize=(4.8, 3.6))
+    for k, v in enumerate(d["variants"]):
+        for j, lv in enumerate(d["levels"]):
+            rr = [r for r in rows if r["variant"] == v and r["level"] == lv]
+            if not rr:
+                continue
+            ax.plot([r["size_m"] * 1e3 for r in rr], [r["mean_peak_N"] for r in rr],
+                    ["o-", "s--", "^-.", "d:"][j % 4], color=f"C{k}", ms=4,
+                    label=f"{v}, {lv} tri")
+    xs = np.array([s for s, _ in MCDOWELL_SIZE_MEANS])
+    ax.plot(xs * 1e3, [n for _, n in MCDOWELL_SIZE_MEANS], "k*", ms=9, label="McDowell")
+    ax.plot(xs * 1e3, MCDOWELL_MEAN_N * (xs / 1e-3) ** 2, "k:", lw=0.8,
+            label="F ∝ d² (no size effect)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("grain size d [mm]")
+    ax.set_ylabel("mean peak force [N]")
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return Path(path), rows

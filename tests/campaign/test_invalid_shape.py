@@ -11,7 +11,9 @@ def test_self_intersecting_surface_fails_its_task_and_is_not_meshed(tmp_path, mo
     from mpi4py import MPI
 
     import hpcfdem.meshing.tets as tets
+    import hpcfdem.report.shapes  # noqa: F401  (modules that bind the real function at
     import hpcfdem.shapes.geodesic as geodesic
+    import hpcfdem.shapes.reconstruct  # noqa: F401  import must not bind the patch)
     from hpcfdem.campaign.driver import run_campaign
     from hpcfdem.campaign.tasks import campaign_from_dict
     from hpcfdem.shapes.surface import Surface

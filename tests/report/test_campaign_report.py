@@ -59,3 +59,39 @@ def test_report_writes_figures_and_summary(campaign_file, tmp_path):
     assert "| spherical | 80 | 4 |" in md and "| cartesian | 1280 | 4 |" in md
     assert md.count("- task ") == 6 and "non-finite vertex" in md
     assert "30 finished, 24 ok, 6 failed, 0 pending" in md
+
+
+def test_size_axis_campaign_and_its_figure(tmp_path):
+    """A size axis: each grain crushed at 0.5, 1 and 2 mm. The synthetic stage's Hertz
+    curve over the same nominal strain gives F ∝ d² (a strength F/d² independent of the
+    size): the figure sets that against McDowell's means; every other figure keeps
+    the 1 mm rows."""
+    from mpi4py import MPI
+
+    from hpcfdem.campaign.store import read_campaign
+    from hpcfdem.cli import main
+    from hpcfdem.report.campaign import load
+    from hpcfdem.report.study import size_effect
+
+    cfg = campaign_from_dict({
+        "name": "size", "stage": "synthetic",
+        "grains": [{"dataset": "ellipsoids", "count": 3}], "shape": {"levels": [80]},
+        "crush": {"sizes_m": [0.5e-3, 1.0e-3, 2.0e-3]},
+        "store": {"curve_points": 21, "raw_points": 200}})
+    path = tmp_path / "s.h5"
+    s = run_campaign(cfg, path, MPI.COMM_SELF, progress=None)
+    assert s["done"] == 3 * 2 * 3 and s["failed"] == 0
+    raw = read_campaign(path)
+    assert sorted(set(raw["meta/size_m"])) == [0.5e-3, 1.0e-3, 2.0e-3]
+    assert raw["crush/disp_grid"][-1] == pytest.approx(2 * 6e-5)   # the 2 mm travel
+    rows = {(r["variant"], r["size_m"]): r for r in size_effect(load(path))}
+    for v in ("spherical", "cartesian"):
+        f05, f1, f2 = (rows[(v, d)]["mean_peak_N"] for d in (0.5e-3, 1e-3, 2e-3))
+        assert f2 / f1 == pytest.approx(4.0, rel=1e-6) and f1 / f05 == pytest.approx(4.0)
+        assert rows[(v, 1e-3)]["mcdowell_N"] == 59.0
+    d = load(path)
+    assert d["ok"].sum() == 6 and d["ok_all_sizes"].sum() == 18
+    out = tmp_path / "rep"
+    assert main(["report", "campaign", str(path), "--out", str(out)]) == 0
+    assert (out / "size_effect.png").stat().st_size > 5000
+    assert "## Size effect" in (out / "summary.md").read_text()

@@ -180,6 +180,9 @@ def _add_refits(path, ar_error_at_5: float) -> None:
         rel = np.where(n > 0, 0.2 / np.maximum(n, 1), np.nan)
         idx = np.broadcast_to((ref[0] * (1 + rel[:, None]))[None], (T, 16, K)).copy()
         idx[:, 5, INDEX_COLUMNS.index("aspect_ratio")] = 0.8 * (1 + ar_error_at_5)
+        for name in ("shapes/nmax_indices", "grains/indices"):   # the stage left them NaN
+            if name in f:
+                del f[name]
         f["shapes/nmax_indices"] = idx
         f["shapes/nmax_indices"].attrs["columns"] = json.dumps(INDEX_COLUMNS)
         f["grains/indices"] = ref
