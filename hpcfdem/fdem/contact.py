@@ -36,6 +36,13 @@ Fragment contact, switched on by the solver at the first failure (no search befo
   armed at once and booked ½ k d² in one step. A node that goes
   deeper than d_max disarms its pair: the penalty let go of it there (its energy left the
   ledger), so coming back within d_max from behind must not switch it on at depth again.
+  So does a node that is behind the face's plane while its projection falls outside the
+  face, deeper than ``SIDE_TOLERANCE`` × the margin: it went past the face's edge, beside
+  the face, not through it, and sliding over the face from there it would switch the
+  penalty on at its depth (a node 29 µm behind a face's plane, armed long before in front
+  of it, entered the face's prism from the side and kicked a fragment away with
+  ½ k d² = 6.7 mJ in one step). Shallower than that, a node beside a face is one held by a
+  neighbouring face of the same surface, and it is pushed on as it slides onto this one.
 * friction (``contact_forces_friction``, ``contact.friction``): Coulomb with a tangential
   penalty spring per pair (Cundall–Strack stick–slip with history, as at the platens; a
   history-free velocity-regularised law is unstable in explicit time at these masses),
@@ -55,6 +62,10 @@ from numba import njit
 # a new pair is armed if d ≥ −ARM_TOLERANCE × margin (see above): arming at depth d books
 # ½ k d² at once, so the tolerance only absorbs round-off at coincident crack faces
 ARM_TOLERANCE = 1e-3
+# an armed node behind the plane but beside the face deeper than SIDE_TOLERANCE × margin
+# disarms its pair: shallower, it is a node held by a neighbouring face of the same
+# surface (k d at that depth: a few N on the bundled spheres), which it may slide onto
+SIDE_TOLERANCE = 1e-2
 
 
 @njit(cache=True, fastmath=True)
@@ -233,7 +244,7 @@ def build_candidates(x, faces, face_orig, face_frag, cnodes, node_orig, node_fra
 
 @njit(cache=True, fastmath=True)
 def contact_forces_friction(x, v, faces, cand_node, cand_face, kc, d_max, armed, arm_tol,
-                            mu, dt, ut, f):
+                            side_tol, mu, dt, ut, f):
     """Narrow phase with Coulomb friction: node-to-face penalty + stick–slip spring.
 
     The normal part is the frictionless penalty (same test, arming, weights). Friction is a
@@ -257,9 +268,12 @@ def contact_forces_friction(x, v, faces, cand_node, cand_face, kc, d_max, armed,
     kc : penalty stiffness per contact [N/m]
     d_max : (m,) deepest penetration treated per face [m] (half its tet's height)
     armed : (k,) uint8 per pair, 1 once the pair was seen with d ≥ −arm_tol, 0 again
-        once seen with d < −d_max (updated in place; an unarmed pair never pushes: no
-        penetration is accepted at detection or on the way back from beyond d_max)
+        once seen with d < −d_max, or with d < −side_tol while its node is not over the
+        face (updated in place; an unarmed pair never pushes: no penetration is accepted
+        at detection, on the way back from beyond d_max, or from beside the face)
     arm_tol : arming tolerance [m] (``ARM_TOLERANCE`` × the broad-phase margin)
+    side_tol : depth [m] below which a node beside the face disarms its pair
+        (``SIDE_TOLERANCE`` × the broad-phase margin)
     mu : Coulomb coefficient (0: frictionless)
     dt : time step [s];  ut : (k, 3) tangential spring per pair [m], updated in place
         (carry it over rebuilds with :func:`carry_rows` and :func:`pair_keys`)
@@ -301,7 +315,8 @@ def contact_forces_friction(x, v, faces, cand_node, cand_face, kc, d_max, armed,
             armed[q] = 1
         elif d < -d_max[fi]:
             armed[q] = 0  # let go beyond d_max: re-armed only from in front of the face
-        inside = armed[q] != 0 and d < 0.0 and d >= -d_max[fi]
+        # armed and behind the plane (so within d_max): pushed if over the face
+        inside = armed[q] != 0 and d < 0.0
         wa = 0.0
         wb = 0.0
         wc = 0.0
@@ -319,6 +334,10 @@ def contact_forces_friction(x, v, faces, cand_node, cand_face, kc, d_max, armed,
             wc = (d00 * d21 - d01 * d20) / den
             wa = 1.0 - wb - wc
             inside = wa >= 0.0 and wb >= 0.0 and wc >= 0.0
+            if not inside and d < -side_tol:
+                # behind the plane beside the face: the node passed the face's edge, not
+                # the face; over the face later it must not switch the penalty on at depth
+                armed[q] = 0
         if not inside:
             ut[q, 0] = 0.0
             ut[q, 1] = 0.0

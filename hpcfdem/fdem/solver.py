@@ -48,6 +48,7 @@ from ..parallel.partition import DEFAULT_PARTITION
 from .cohesive_law import fast_path_bounds, law_constants
 from .contact import (
     ARM_TOLERANCE,
+    SIDE_TOLERANCE,
     build_candidates,
     carry_armed,
     carry_rows,
@@ -256,6 +257,7 @@ class Stepper:
         self._keys = np.zeros(0, np.int64)  # stable pair keys (contact.pair_keys)
         self._armed = np.zeros(0, np.uint8)  # pairs allowed to push (contact: arming)
         self._arm_tol = 0.0
+        self._side_tol = 0.0
         self._faces = np.zeros((0, 3), np.int64)
         self._frag = None
         self._contact = None  # the decomposition's contact surface (at each rebuild)
@@ -472,6 +474,7 @@ class Stepper:
         self._ut = carry_rows(self._keys, self._ut, keys)
         self._keys = keys
         self._arm_tol = ARM_TOLERANCE * margin
+        self._side_tol = SIDE_TOLERANCE * margin
 
     def _where(self, failed: np.ndarray) -> dict:
         """Where the interfaces ``failed`` (global ids) lie in the reference grain, in grain
@@ -511,7 +514,8 @@ class Stepper:
         cn, cf = self._cand
         e, _, dfc = contact_forces_friction(
             view.x, view.v, self._faces, cn, cf, self.kc, self._dmax, self._armed,
-            self._arm_tol, self.scene.contact.friction, self.dt, self._ut, view.f)
+            self._arm_tol, self._side_tol, self.scene.contact.friction, self.dt, self._ut,
+            view.f)
         view.deliver()
         # a replicated contact surface is computed alike everywhere: counted once
         self.ledger.contact_penalty = e if view.counts_energy else 0.0

@@ -10,7 +10,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from hpcfdem.fdem.contact import contact_forces_friction
+from hpcfdem.fdem.contact import ARM_TOLERANCE, SIDE_TOLERANCE, contact_forces_friction
+
+_SIDE_PER_ARM = SIDE_TOLERANCE / ARM_TOLERANCE
 
 
 @njit(cache=True, fastmath=True)
@@ -27,7 +29,8 @@ def contact_forces(x, faces, cand_node, cand_face, kc, d_max, armed, arm_tol, f)
     d_max : (m,) deepest penetration treated per face [m] (half its tet's height)
     armed : (k,) uint8 per pair, 1 once the pair was seen with d ≥ −arm_tol (updated in
         place; an unarmed pair never pushes: no penetration is accepted at detection)
-    arm_tol : arming tolerance [m] (``ARM_TOLERANCE`` × the broad-phase margin)
+    arm_tol : arming tolerance [m] (``ARM_TOLERANCE`` × the broad-phase margin); the
+        side tolerance is taken in the step's ratio, SIDE_TOLERANCE / ARM_TOLERANCE × arm_tol
 
     Returns
     -------
@@ -35,5 +38,5 @@ def contact_forces(x, faces, cand_node, cand_face, kc, d_max, armed, arm_tol, f)
     """
     ut = np.zeros((cand_node.shape[0], 3))
     e, nact, _ = contact_forces_friction(x, x, faces, cand_node, cand_face, kc, d_max, armed,
-                                         arm_tol, 0.0, 0.0, ut, f)
+                                         arm_tol, _SIDE_PER_ARM * arm_tol, 0.0, 0.0, ut, f)
     return e, nact

@@ -24,7 +24,7 @@ def _call(x, v, mu, dt, ut, armed=None):
     f = np.zeros_like(x)
     armed = np.ones(1, np.uint8) if armed is None else armed
     e, nact, dslip = contact_forces_friction(x, v, FACE, np.array([3]), np.array([0]), KC,
-                                             np.array([0.5]), armed, 0.0, mu, dt, ut, f)
+                                             np.array([0.5]), armed, 0.0, 0.0, mu, dt, ut, f)
     return f, e, nact, dslip
 
 
@@ -138,7 +138,7 @@ class FrictionStepper:
         s = self.state
         cn, cf = self._cand
         e, _, dfc = contact_forces_friction(s.x, s.v, self._faces, cn, cf, self.kc, self._dmax,
-                                            self._armed, self._arm_tol,
+                                            self._armed, self._arm_tol, self._side_tol,
                                             self.scene.contact.friction, self.dt, self._ut, s.f)
         self.ledger.contact_penalty = e
         self.ledger.friction += dfc
