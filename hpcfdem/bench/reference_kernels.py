@@ -36,7 +36,8 @@ def interface_forces_slots(x, iface, slots, area, stiff, frame_w, law, dmg, slip
     frame_w : (q, 2) frame weights of each face (:func:`hpcfdem.fdem.pair_law.convected_frame`)
     law : the law's constants (:func:`hpcfdem.fdem.cohesive_law.law_constants`)
     dmg : (q, 3) damage per node pair, updated in place (irreversible)
-    slip : (q, 3, 2) accumulated tangential slip per node pair [m] (history, in place)
+    slip : (q, 3, 3) history per node pair, in place: tangential slip (t1, t2) [m] and
+        the left flag of a failed pair (:func:`hpcfdem.fdem.pair_law.pair_law_values`)
     frow : (q,) int32, the row of F that holds the slot's entries, or −1 where every node
         of the slot is direct (plain scatter; the serial step passes all −1, and then F
         and direct are never read: (1, 3, c) / (1, 6) will do)

@@ -35,7 +35,9 @@ The work of the softening branch is ½ K δm0 δmf = G_c per unit area in every 
 damage evolution). Dissipation increment: (A₀/3) ½ K (⟨δn⟩² + δ1² + δ2²) ΔD.
 A fully failed point (D = 1) keeps the compressive penalty and friction: a contact pair,
 as long as its sliding and opening stay below the face size (|δ_T|², δn² ≤ A₀); beyond
-that the pair no longer faces its partner and carries nothing (fragment contact acts).
+that the pair no longer faces its partner and carries nothing (fragment contact acts),
+and it faces it again only from in front (δn ≥ 0): back in range behind it, its
+compression penalty would start at the depth δn (the energy ½ K δn² from nothing).
 
 Fast path: an intact interface (D = 0 at its 3 points) that cannot initiate carries K Δ at
 every point (no shear frame, no law): K|Δ_k| ≤ min(σn, τ1, τ2) at every point, or, with
@@ -74,7 +76,8 @@ def interface_forces(x, iface, ids, area, stiff, frame_w, law, dmg, slip, f):
     frame_w : (i, 2) frame weights of each face (:func:`hpcfdem.fdem.pair_law.convected_frame`)
     law : (12,) the law's constants (:func:`hpcfdem.fdem.cohesive_law.law_constants`)
     dmg : (i, 3) damage per node pair, updated in place (irreversible)
-    slip : (i, 3, 2) accumulated tangential slip (t1, t2) per node pair [m] (history)
+    slip : (i, 3, 3) history per node pair: accumulated tangential slip (t1, t2) [m] and
+        1.0 where a failed pair has left its partner (until it is back in front of it)
     f : (n, 3) forces, accumulated [N]
 
     Returns

@@ -432,18 +432,18 @@ def compact_gather(ptr, slot, k, sign, frow, nodes):
 # times instead of a loop over k (LLVM vectorises innermost loops only).
 # Rows of the per-block input buffer (one column per interface of the block).
 _IN_E, _IN_G, _IN_D, _IN_K, _IN_W, _IN_AREA, _IN_DMG, _IN_SLIP, _IN_FW = (
-    0, 3, 6, 15, 16, 17, 18, 21, 27)
-_N_IN = 29
+    0, 3, 6, 15, 16, 17, 18, 21, 30)
+_N_IN = 32
 # Rows of the per-block output buffer.
 _OUT_F, _OUT_CAR, _OUT_DMG, _OUT_SLIP, _OUT_E, _OUT_FR, _OUT_FC, _OUT_NF = (
-    0, 9, 12, 15, 21, 24, 27, 30)
-_N_OUT = 33
-LAW_BLOCK = 512  # interfaces per block: the buffer (240 kB) stays in L2
+    0, 9, 12, 15, 24, 27, 30, 33)
+_N_OUT = 36
+LAW_BLOCK = 512  # interfaces per block: the buffer (280 kB) stays in L2
 # row offsets as unsigned constants: an unsigned index needs no negative-index
 # wraparound, and the constant distances between rows let LLVM vectorise the law loop
 # without run-time alias checks ("cannot identify array bounds" with signed offsets)
 # rows LAW_BLOCK + 8 doubles apart: with a 4096-byte row stride every row of a column
-# falls in the same L1 set and the 60 rows evict each other
+# falls in the same L1 set and the 68 rows evict each other
 _STRIDE = LAW_BLOCK + 8
 _ROW = np.arange(_N_IN + _N_OUT, dtype=np.uint64) * np.uint64(_STRIDE)
 
@@ -480,8 +480,9 @@ def _gather_block(x, iface, slots, q0, nq, area, stiff, frame_w, dmg, slip, buf,
             buf[(_IN_D + 6 + d) * B + c] = xb2 - xa2
         for k in range(3):
             buf[(_IN_DMG + k) * B + c] = dmg[i, k]
-            buf[(_IN_SLIP + 2 * k) * B + c] = slip[i, k, 0]
-            buf[(_IN_SLIP + 2 * k + 1) * B + c] = slip[i, k, 1]
+            buf[(_IN_SLIP + 3 * k) * B + c] = slip[i, k, 0]
+            buf[(_IN_SLIP + 3 * k + 1) * B + c] = slip[i, k, 1]
+            buf[(_IN_SLIP + 3 * k + 2) * B + c] = slip[i, k, 2]
         ai = area[i]
         buf[_IN_FW * B + c] = frame_w[i, 0]
         buf[(_IN_FW + 1) * B + c] = frame_w[i, 1]
@@ -515,10 +516,11 @@ def _pair_block(buf, c, k, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area_
     dy = buf[_ROW[_IN_D + 3 * k + 1] + c]
     dz = buf[_ROW[_IN_D + 3 * k + 2] + c]
     D = buf[_ROW[_IN_DMG + k] + c]
-    s0 = buf[_ROW[_IN_SLIP + 2 * k] + c]
-    s1 = buf[_ROW[_IN_SLIP + 2 * k + 1] + c]
-    carries, tx, ty, tz, e, dfr, dfc, nf, Dn, n0, n1 = pair_law_values(
-        dx, dy, dz, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area_i, lc, D, s0, s1)
+    s0 = buf[_ROW[_IN_SLIP + 3 * k] + c]
+    s1 = buf[_ROW[_IN_SLIP + 3 * k + 1] + c]
+    lf = buf[_ROW[_IN_SLIP + 3 * k + 2] + c]
+    carries, tx, ty, tz, e, dfr, dfc, nf, Dn, n0, n1, ln = pair_law_values(
+        dx, dy, dz, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area_i, lc, D, s0, s1, lf)
     # the fast path: K Δ, energy ½ w K |Δ|², history untouched
     s2 = dx * dx + dy * dy + dz * dz
     buf[_ROW[_N_IN + _OUT_F + 3 * k] + c] = wk * dx if fast else w * tx
@@ -526,8 +528,9 @@ def _pair_block(buf, c, k, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area_
     buf[_ROW[_N_IN + _OUT_F + 3 * k + 2] + c] = wk * dz if fast else w * tz
     buf[_ROW[_N_IN + _OUT_CAR + k] + c] = 1.0 if fast | carries else 0.0
     buf[_ROW[_N_IN + _OUT_DMG + k] + c] = D if fast else Dn
-    buf[_ROW[_N_IN + _OUT_SLIP + 2 * k] + c] = s0 if fast else n0
-    buf[_ROW[_N_IN + _OUT_SLIP + 2 * k + 1] + c] = s1 if fast else n1
+    buf[_ROW[_N_IN + _OUT_SLIP + 3 * k] + c] = s0 if fast else n0
+    buf[_ROW[_N_IN + _OUT_SLIP + 3 * k + 1] + c] = s1 if fast else n1
+    buf[_ROW[_N_IN + _OUT_SLIP + 3 * k + 2] + c] = lf if fast else ln
     buf[_ROW[_N_IN + _OUT_E + k] + c] = 0.5 * wk * s2 if fast else e
     buf[_ROW[_N_IN + _OUT_FR + k] + c] = 0.0 if fast else dfr
     buf[_ROW[_N_IN + _OUT_FC + k] + c] = 0.0 if fast else dfc
@@ -611,8 +614,9 @@ def _scatter_block(iface, slots, q0, nq, buf, dmg, slip, frow, F, direct, f, cat
             _deliver_slot(iface, i, c, o, buf, frow, F, direct, f, cat)
         for k in range(3):
             dmg[i, k] = buf[o + (_OUT_DMG + k) * B + c]
-            slip[i, k, 0] = buf[o + (_OUT_SLIP + 2 * k) * B + c]
-            slip[i, k, 1] = buf[o + (_OUT_SLIP + 2 * k + 1) * B + c]
+            slip[i, k, 0] = buf[o + (_OUT_SLIP + 3 * k) * B + c]
+            slip[i, k, 1] = buf[o + (_OUT_SLIP + 3 * k + 1) * B + c]
+            slip[i, k, 2] = buf[o + (_OUT_SLIP + 3 * k + 2) * B + c]
             e += buf[o + (_OUT_E + k) * B + c]
             fr += buf[o + (_OUT_FR + k) * B + c]
             fc += buf[o + (_OUT_FC + k) * B + c]
@@ -640,7 +644,8 @@ def interface_forces_blocks(x, iface, slots, area, stiff, frame_w, law, dmg, sli
     frame_w : (q, 2) frame weights of each face (:func:`hpcfdem.fdem.pair_law.convected_frame`)
     law : the law's constants (:func:`hpcfdem.fdem.cohesive_law.law_constants`)
     dmg : (q, 3) damage per node pair, updated in place (irreversible)
-    slip : (q, 3, 2) accumulated tangential slip per node pair [m] (history, in place)
+    slip : (q, 3, 3) history per node pair, in place: accumulated tangential slip (t1, t2)
+        [m] and 1.0 where a failed pair has left its partner (pair_law.pair_law_values)
     frow : (q,) int32, the row of F that holds the slot's entries, or −1 where every node
         of the slot is direct (plain scatter; the serial step passes all −1, and then F
         and direct are never read: (1, 3, c) / (1, 6) will do)

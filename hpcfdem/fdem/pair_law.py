@@ -16,8 +16,8 @@ Public
 convected_frame(e, g, w1, w2) -> (nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z)   on values
 shear_frame(x, a0, a1, a2, b0, b1, b2, w1, w2) -> the same from node positions
 law_scalars(law) -> lc    the constants the law reads (cohesive_law.law_constants)
-pair_law_values(dx, dy, dz, frame..., K, w, area_i, lc, D, s0, s1)
-    -> (carries, tx, ty, tz, e_el, d_frac, d_fric, failed, D, s0, s1)   branch-free, on values
+pair_law_values(dx, dy, dz, frame..., K, w, area_i, lc, D, s0, s1, lf)
+    -> (carries, tx, ty, tz, e_el, d_frac, d_fric, failed, D, s0, s1, lf)   branch-free, on values
 pair_law(x, na, nb, frame..., K, w, area_i, lc, dmg, slip, i, k)
     -> (carries, tx, ty, tz, e_el, d_frac, d_fric, n_failed)   the same on arrays
 add_pair_force(f, na, nb, fx, fy, fz)   f[na] += (fx, fy, fz), f[nb] −= the same
@@ -114,7 +114,7 @@ def law_scalars(law):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def pair_law_values(dx, dy, dz, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area_i,
-                    lc, D, s0, s1):
+                    lc, D, s0, s1, lf):
     """The law of one node pair on values, without branches (both sides of every test are
     computed and a select keeps one), so that the block kernel
     (:func:`hpcfdem.fdem.kernels_slots.interface_forces_blocks`) vectorises it over
@@ -122,13 +122,20 @@ def pair_law_values(dx, dy, dz, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, 
 
     Δ = (dx, dy, dz) = x[nb] − x[na] [m]; n, t1, t2 the frame; K [Pa/m]; w = A₀/3 [m²];
     area_i = A₀ [m²]; lc the law's constants (:func:`law_scalars`); D the pair's damage,
-    (s0, s1) its accumulated slip [m].
+    (s0, s1) its accumulated slip [m], lf 1.0 if it is a failed pair that has left its
+    partner (else 0.0).
+
+    A failed pair (D = 1) faces its partner while its sliding and opening stay below the
+    face size (δT², δn² ≤ A₀); beyond, it has left (lf = 1) and carries nothing. It comes
+    back only in front of its partner (δn ≥ 0): back in range behind it (δn < 0, a pair
+    that slid or turned around the face's edge) it stays left, since its compression
+    penalty would switch on at the depth δn with the energy ½ K δn² from nothing.
 
     Returns
     -------
     (carries, tx, ty, tz [Pa] on side A (zero where it does not carry), elastic energy
      [J], fracture dissipation [J], friction dissipation [J], 1.0 if the pair reached
-     D = 1 now else 0.0, new D, new s0, new s1)
+     D = 1 now else 0.0, new D, new s0, new s1, new lf)
     """
     mc, inv_sn, inv_t1, inv_t2, coh, tanphi, gc, gc2, mu_f = lc
     dn = dx * nx + dy * ny + dz * nz
@@ -171,8 +178,10 @@ def pair_law_values(dx, dy, dz, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, 
     nf = 1.0 if grow & (Dt >= 1.0) else 0.0
     D = Dt if grow else D
     # a failed pair that slid or flew further apart than the face size no longer faces its
-    # partner: no force, fragment contact (node-to-face) takes over
-    gone = (D >= 1.0) & ((d1 * d1 + d2 * d2 > area_i) | (dn * dn > area_i))
+    # partner: no force, fragment contact (node-to-face) takes over; it faces it again
+    # only from in front (δn ≥ 0), so its compression penalty starts from zero overlap
+    far = (D >= 1.0) & ((d1 * d1 + d2 * d2 > area_i) | (dn * dn > area_i))
+    gone = far | ((lf > 0.0) & (dn < 0.0))
     soft = (1.0 - D) * K
     tn = soft * dn if dn > 0.0 else K * dn
     t1 = soft * d1
@@ -211,7 +220,7 @@ def pair_law_values(dx, dy, dz, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, 
     carries = not gone
     return (carries, (fx if fric else tx) if carries else 0.0,
             (fy if fric else ty) if carries else 0.0, (fz if fric else tz) if carries else 0.0,
-            e if carries else 0.0, d_frac, d_fric, nf, D, n0, n1)
+            e if carries else 0.0, d_frac, d_fric, nf, D, n0, n1, 1.0 if gone else 0.0)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -222,8 +231,8 @@ def pair_law(x, na, nb, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area_i, 
     arrays.
 
     K penalty [Pa/m]; w = A₀/3 the pair's area weight [m²]; area_i = A₀ [m²]; lc the
-    law's constants (:func:`law_scalars`); dmg (i, 3) and slip (i, 3, 2) [m] are updated in
-    place (damage irreversible).
+    law's constants (:func:`law_scalars`); dmg (i, 3) and the pair history slip (i, 3, 3)
+    (slip s0, s1 [m], left flag) are updated in place (damage irreversible).
 
     Returns
     -------
@@ -231,12 +240,14 @@ def pair_law(x, na, nb, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, K, w, area_i, 
      traction on side A [Pa] (side B gets −t), elastic energy [J], fracture dissipation
      [J], friction dissipation [J], 1 if the pair reached D = 1 now else 0)
     """
-    carries, tx, ty, tz, e, dfr, dfc, nf, D, s0, s1 = pair_law_values(
+    carries, tx, ty, tz, e, dfr, dfc, nf, D, s0, s1, lf = pair_law_values(
         x[nb, 0] - x[na, 0], x[nb, 1] - x[na, 1], x[nb, 2] - x[na, 2], nx, ny, nz, t1x, t1y,
-        t1z, t2x, t2y, t2z, K, w, area_i, lc, dmg[i, k], slip[i, k, 0], slip[i, k, 1])
+        t1z, t2x, t2y, t2z, K, w, area_i, lc, dmg[i, k], slip[i, k, 0], slip[i, k, 1],
+        slip[i, k, 2])
     dmg[i, k] = D
     slip[i, k, 0] = s0
     slip[i, k, 1] = s1
+    slip[i, k, 2] = lf
     return carries, tx, ty, tz, e, dfr, dfc, int(nf)
 
 

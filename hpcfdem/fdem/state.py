@@ -33,7 +33,8 @@ class State:
     Interfaces: iface (i, 6), iface_tets (i, 2), area (i,) [m²], stiff (i,) [Pa/m],
     frame_w (i, 2) the face's frame weights (T1 = w1 E + w2 G, pair_law.convected_frame),
     dmg (i, 3),
-    slip (i, 3, 2) [m] friction history, ids (i,) the serial interface list.
+    slip (i, 3, 3) pair history: friction slip (t1, t2) [m] and the left flag of a failed
+    pair (pair_law.pair_law_values), ids (i,) the serial interface list.
     Surface: surface (b, 3) faces, surface_tet (b,), snodes (s,) the nodes of boundary faces.
     Platens: kp (n,) penalty of every node [N/m] (any node may reach a platen: every copy
     of a split surface vertex, the nodes of crack faces), ut (n, 2) [m] friction springs.
@@ -234,7 +235,7 @@ def build_state(topo: CohesiveTopology, material, cohesive, platens) -> State:
         inv_m=1.0 / mass, orig=topo.orig.astype(np.int64), tets=tets, shared=not topo.split,
         bmat=np.asfortranarray(bmat), vol=vol,
         iface=iface, iface_tets=iface_tets, area=area, stiff=stiff, frame_w=cs,
-        dmg=np.zeros((iface.shape[0], 3)), slip=np.zeros((iface.shape[0], 3, 2)),
+        dmg=np.zeros((iface.shape[0], 3)), slip=np.zeros((iface.shape[0], 3, 3)),
         ids=np.arange(iface.shape[0], dtype=np.int64),
         surface=topo.surface.astype(np.int64), surface_tet=topo.surface_tet.astype(np.int64),
         snodes=snodes, kp=kp, ut=np.zeros((X.shape[0], 2)),

@@ -33,7 +33,7 @@ class Interface:
         self.tri = tri
         self.iface = iface
         self.dmg = np.zeros((1, 3))
-        self.slip = np.zeros((1, 3, 2))
+        self.slip = np.zeros((1, 3, 3))
         self.w = frame_weights(np.concatenate([tri, tri]), iface)  # the reference
 
     def load(self, opening, rotation=None):

@@ -26,7 +26,7 @@ def _one_interface(opening):
 
 def _call(x, iface, dmg, mu=0.0, slip=None):
     f = np.zeros_like(x)
-    slip = np.zeros((1, 3, 2)) if slip is None else slip
+    slip = np.zeros((1, 3, 3)) if slip is None else slip
     # the face is the z = 0 plane: t1 = global x, t2 = global y
     out = interface_forces(x, iface, np.array([0]), np.array([1.0]), np.array([K]),
                            frame_weights(x, iface), study_law(SN, T1, T2, GC, mu), dmg, slip,
@@ -77,7 +77,7 @@ def test_damage_is_irreversible_and_failure_counts():
 
 def test_failed_interface_in_compression_carries_coulomb_friction():
     dmg = np.ones((1, 3))
-    slip = np.zeros((1, 3, 2))
+    slip = np.zeros((1, 3, 3))
     dn = -1e-3 * SN / K
     x, iface = _one_interface(np.array([1e-6, 0.0, dn]))  # large slip along x
     (e, _, fric, _), f = _call(x, iface, dmg, mu=0.5, slip=slip)

@@ -35,7 +35,8 @@ def loaded(repo_root, request):
     u = rng.random(s.dmg.shape)
     s.dmg[:] = np.where(u < 0.2, rng.random(s.dmg.shape), 0.0)
     s.dmg[u > 0.97] = 1.0
-    s.slip[:] = delta0 * rng.standard_normal(s.slip.shape)
+    s.slip[..., :2] = delta0 * rng.standard_normal(s.slip[..., :2].shape)
+    s.slip[..., 2] = np.where(rng.random(s.dmg.shape) < 0.5, 1.0, 0.0)  # left their partner
     return scene, s
 
 
