@@ -10,6 +10,10 @@ mpiexec itself, one thread per rank); tasks/hour = finished tasks / driver wall 
 The machine's load average at the start is reported: on a shared machine the 2-rank
 figure is only meaningful when the cores are otherwise idle.
 
+``--measured FILE.h5`` runs nothing: it projects the 1024 tasks from the task times of a
+real campaign (:func:`project_measured`), cell by cell, and names the cells it has not
+measured yet.
+
 Projection (from the 1-rank run's rows): for each variant and level the median of
 
     shape (without the SH fit) + tets + crush set-up + s_per_step · steps_full
@@ -180,9 +184,64 @@ def project(data: dict, n_grains: int = PAPER_GRAINS, ranks=(1, 2),
     return out
 
 
+PAPER_SETS = (("lbs82", 82), ("frag46", 46))
+PAPER_LEVELS = (80, 320, 1280, 5120)
+
+
+def project_measured(data: dict, ranks=(2, 256), sets=PAPER_SETS,
+                     levels=PAPER_LEVELS) -> dict:
+    """Projected cost of the paper campaign (every grain of ``sets`` × both variants ×
+    ``levels``) from the measured task times of a real campaign file.
+
+    Each cell (data set, variant, level) costs its number of grains × the median
+    ``meta/wall_s`` of the cell's finished tasks (ok or failed: a failed task costs its
+    time too), the whole task as the campaign ran it (shape stage, refits, tets, crush).
+    The tasks are dealt largest-first to R workers (the driver's rule); the largest task
+    bounds the makespan of any R. Cells with no finished task are listed in
+    ``not_measured`` and left out of the sums, which are then lower bounds
+    (``complete`` false). Times were measured on the file's host under its load.
+    """
+    done = data["meta/done"] == 1
+    ds, var, lev = data["meta/dataset"], data["meta/variant"], data["meta/level"]
+    wall = data["meta/wall_s"]
+    cells, missing, costs = {}, [], []
+    for dset, n in sets:
+        for v in ("spherical", "cartesian"):
+            for lv in levels:
+                sel = done & (ds == dset) & (var == v) & (lev == lv) & np.isfinite(wall)
+                key = f"{dset}_{v}_{lv}"
+                if not sel.any():
+                    missing.append(key)
+                    continue
+                med = float(np.median(wall[sel]))
+                cells[key] = {"measured_tasks": int(sel.sum()), "median_task_s": round(med, 2),
+                              "p90_task_s": round(float(np.percentile(wall[sel], 90)), 2),
+                              "tasks": n}
+                costs += [med] * n
+    out = {"cells": cells, "not_measured": missing, "complete": not missing,
+           "tasks_projected": len(costs),
+           "tasks_total": 2 * len(levels) * sum(n for _, n in sets),
+           "serial_h": round(float(np.sum(costs)) / 3600, 3),
+           "largest_task_s": round(max(costs), 1) if costs else 0.0}
+    for r in ranks:
+        out[f"makespan_{r}rank_h"] = round(lpt_makespan(costs, r) / 3600, 3)
+    return out
+
+
 def run(args) -> int:
     from ..campaign.store import read_campaign
     from .machine import machine_info, peak_rss_mb
+
+    if args.measured:
+        d = read_campaign(args.measured)
+        res = {"benchmark": "campaign", "projection_from": str(args.measured),
+               "file_git_hash": d["attrs"].get("git_hash"),
+               "file_config": d["attrs"]["config"]["crush"],
+               "runs": d["attrs"]["runs"],
+               "projection_1024": project_measured(d, ranks=(1, 2, 256)),
+               "machine": machine_info()}
+        print(json.dumps(res, indent=None if args.json else 2, default=str))
+        return 0
 
     ranks = [int(x) for x in args.ranks.split(",")]
     sets, grains_text = [("lbs82", 1), ("frag46", 1)], "lbs82[0] + frag46[0]"
@@ -257,6 +316,9 @@ def register(sub) -> None:
     p = sub.add_parser("campaign", help="campaign tasks/hour on 1 and 2 ranks, 1024-task "
                                         "projection (JSON)")
     p.add_argument("--json", action="store_true", help="one-line JSON")
+    p.add_argument("--measured", metavar="FILE.h5",
+                   help="no benchmark run: project the 1024-task campaign from the task "
+                        "times of a real campaign file")
     p.add_argument("--ranks", default="1,2", help="rank counts to measure [1,2]")
     p.add_argument("--steps", type=int, default=500,
                    help="platen steps per crush in the reduced campaign [500]")

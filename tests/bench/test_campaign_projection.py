@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from hpcfdem.bench.campaign import contact_model, lpt_makespan
+from hpcfdem.bench.campaign import contact_model, lpt_makespan, project_measured
 
 
 def test_lpt_makespan():
@@ -43,3 +43,27 @@ def test_contact_model_recovers_the_extra_cost():
     assert c["extra_s_per_step"][320] == pytest.approx(8e-3)
     assert c["exponent"] == pytest.approx(1.0, abs=1e-3)
     assert c["contact_fraction"] == pytest.approx(0.75)
+
+
+def _measured(walls: dict) -> dict:
+    """A read_campaign-like dict: one finished task per (dataset, variant, level, wall)."""
+    rows = [(k[0], k[1], k[2], w) for k, ws in walls.items() for w in ws]
+    return {"meta/done": np.ones(len(rows), np.uint8),
+            "meta/dataset": np.array([r[0] for r in rows]),
+            "meta/variant": np.array([r[1] for r in rows]),
+            "meta/level": np.array([r[2] for r in rows]),
+            "meta/wall_s": np.array([r[3] for r in rows], float)}
+
+
+def test_projection_from_measured_cells():
+    """``bench campaign --measured FILE``: cell by cell, the unmeasured cells named."""
+    walls = {("a", "spherical", 80): [1.0, 3.0, 2.0], ("a", "cartesian", 80): [4.0],
+             ("a", "spherical", 320): [10.0, 30.0]}
+    p = project_measured(_measured(walls), ranks=(1, 2), sets=(("a", 5),), levels=(80, 320))
+    assert p["cells"]["a_spherical_80"]["median_task_s"] == 2.0
+    assert p["not_measured"] == ["a_cartesian_320"] and not p["complete"]
+    assert p["tasks_projected"] == 15 and p["tasks_total"] == 20
+    costs = [2.0] * 5 + [20.0] * 5 + [4.0] * 5
+    assert p["serial_h"] == pytest.approx(sum(costs) / 3600, abs=1e-3)
+    assert p["makespan_2rank_h"] == pytest.approx(lpt_makespan(costs, 2) / 3600, abs=1e-3)
+    assert p["largest_task_s"] == 20.0
