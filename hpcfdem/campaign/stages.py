@@ -382,8 +382,8 @@ def _error_vs_nmax(orig: Surface, model, level: int = 3) -> np.ndarray:
 def _shape_stage(task: Task, ctx: StageContext, res: TaskResult) -> Surface:
     from ..shapes.geodesic import evaluate_on_geodesic, icosphere
     from ..shapes.indices import shape_indices
+    from ..shapes.repair import repair_output
     from ..shapes.star import is_star_shaped
-    from ..shapes.validate import surface_defects
 
     t0 = time.perf_counter()
     orig = ctx.surface(task.grain_index)
@@ -398,14 +398,20 @@ def _shape_stage(task: Task, ctx: StageContext, res: TaskResult) -> Surface:
     t1 = time.perf_counter()
     surf = evaluate_on_geodesic(model, level_k(task.level), name=orig.name)
     res.fit = dict(fstats, eval_time_s=time.perf_counter() - t1)
+    # a folded output is untangled locally when every index stays within 1 %; the
+    # verdict below is on the surface that is meshed
+    radii = (model.radius_at(icosphere(level_k(task.level))[0])
+             if task.variant == "spherical" else None)
+    x, verdict, rep = repair_output(surf.vertices, surf.faces, radii)
+    if rep["attempted"]:
+        res.stats["repair"] = rep
+    if rep["repaired"]:
+        surf = Surface(x, surf.faces, surf.name, surf.source, surf.meta)
     res.vertices, res.faces = surf.vertices, surf.faces
     res.fit.update({k: v for k, v in _errors(orig, surf).items() if k != "d_eq_m"})
     res.area_pdf, res.height_pdf, res.valence_hist = surface_quality(surf.vertices, surf.faces)
     # an invalid surface (self-intersecting, inverted, r <= 0, ...) gets no indices, mesh
     # or crush: the task fails with the defects, its rows so far are kept
-    radii = (model.radius_at(icosphere(level_k(task.level))[0])
-             if task.variant == "spherical" else None)
-    verdict = surface_defects(surf.vertices, surf.faces, radii=radii)
     res.stats["valid"] = verdict["valid"]
     res.stats["defects"] = verdict["defects"]
     if not verdict["valid"]:

@@ -31,6 +31,7 @@ from ..errors import FitError
 from .geodesic import evaluate_on_geodesic, icosphere
 from .geometry import two_sided_errors
 from .parameterise import SphereMap, parameterise
+from .repair import repair_output
 from .sh_fit import StarShapeWarning, fit_cartesian, fit_spherical
 from .sh_model import VARIANTS, SHModel
 from .surface import Surface, enclosed_volume, equivalent_diameter
@@ -129,6 +130,7 @@ def reconstruct(
     area_weight: float = 0.9,
     errors: bool = False,
     warn: bool = True,
+    repair: bool = True,
 ) -> tuple[SHModel, Surface, dict]:
     """Fit SH to ``surface`` and discretise the model on a level-``level`` geodesic sphere.
 
@@ -150,6 +152,10 @@ def reconstruct(
         mean_dist_sym, hausdorff_dist; all / d_eq) — costs two point-to-mesh queries
     warn : StarShapeWarning for a non-star grain with spherical SH, ReconstructionWarning
         for an output that is insane or invalid
+    repair : an output whose only defect is self-intersection is untangled locally
+        (:func:`hpcfdem.shapes.repair.repair_output`) and used when every shape index
+        stays within 1 %; the record is ``stats["repair"]`` (present whenever the output
+        as evaluated was invalid), ``valid_as_evaluated`` the verdict before it
 
     Returns
     -------
@@ -162,8 +168,9 @@ def reconstruct(
     Cartesian: flipped_faces, degree, bijective, log_area_ratio_std/p05/p95/max_abs,
     mips_mean, param_iterations, param_weights; always: extent_ratio and sane (see
     :func:`reconstruction_sanity`), valid, defects and self_intersecting_pairs (the
-    output checked as it is by :func:`hpcfdem.shapes.validate.surface_defects`, with
-    r > 0 for spherical SH); an insane or invalid output raises a ReconstructionWarning.
+    output checked by :func:`hpcfdem.shapes.validate.surface_defects`, with r > 0 for
+    spherical SH, after any accepted repair); an insane or invalid output raises a
+    ReconstructionWarning.
     """
     if variant not in VARIANTS:
         raise FitError(f"variant must be one of {VARIANTS}, got {variant!r}")
@@ -193,6 +200,15 @@ def reconstruct(
     t0 = time.perf_counter()
     out = evaluate_on_geodesic(model, level, name=surface.name)
     stats["eval_time_s"] = time.perf_counter() - t0
+    radii = model.radius_at(icosphere(level)[0]) if variant == "spherical" else None
+    verdict = surface_defects(out.vertices, out.faces, radii=radii)
+    stats["valid_as_evaluated"] = verdict["valid"]
+    if repair and not verdict["valid"]:
+        x, verdict, rep = repair_output(out.vertices, out.faces, radii, verdict=verdict)
+        stats["repair"] = rep
+        if rep["repaired"]:
+            out = Surface(x, out.faces, out.name, out.source,
+                          {**out.meta, "repaired_vertices": rep["moved_vertices"]})
     vol_in = enclosed_volume(surface.vertices, surface.faces)
     vol_out = enclosed_volume(out.vertices, out.faces)
     deq = equivalent_diameter(vol_in)
@@ -220,8 +236,6 @@ def reconstruct(
             f"{surface.name}: {variant} SH at nmax {nmax} blew up (bounding box {ratio:.3g}x "
             f"the input's, volume {vol_out:.3g} m^3); the reconstruction is not a valid grain",
             ReconstructionWarning, stacklevel=2)
-    radii = model.radius_at(icosphere(level)[0]) if variant == "spherical" else None
-    verdict = surface_defects(out.vertices, out.faces, radii=radii)
     stats["valid"] = verdict["valid"]
     stats["defects"] = verdict["defects"]
     stats["self_intersecting_pairs"] = verdict["self_intersecting_pairs"]

@@ -17,7 +17,8 @@ def test_record_of_an_ellipsoid_is_valid():
 
 def test_summary_counts_invalid_and_defect_names():
     def rec(grain, valid, defects, sane, pairs):
-        return {"group": "g", "variant": "spherical", "grain": grain, "valid": valid,
+        return {"group": "g", "variant": "spherical", "level": 2, "grain": grain,
+                "valid": valid,
                 "defects": defects, "sane": sane, "self_intersecting_pairs": pairs,
                 "rms_dist": 0.01, "max_dist": 0.02, "hausdorff_dist": 0.5 if pairs else 0.03}
 
@@ -44,3 +45,26 @@ def test_record_with_index_errors_and_the_spherical_coverage():
     row = summarise([r])[0]
     assert row["err_roundness_median"] == r["err_roundness"]
     assert row["condition_number_median"] < 1.01
+
+
+def test_summary_counts_before_and_after_the_repair_per_level():
+    def rec(level, before, after, change=None, moved=0):
+        r = {"group": "g", "variant": "cartesian", "level": level, "grain": "x",
+             "valid": after, "valid_as_evaluated": before, "sane": True,
+             "defects": [] if after else ["self-intersecting: 3 pairs"],
+             "self_intersecting_pairs": 0 if after else 3, "rms_dist": 0.01,
+             "max_dist": 0.02, "hausdorff_dist": 0.03}
+        if not before:
+            r["repair"] = {"attempted": True, "repaired": after, "moved_vertices": moved,
+                           "max_index_change": change}
+        return r
+
+    rows = summarise([rec(1, False, True, 0.004, 6), rec(1, False, False, 0.03),
+                      rec(1, True, True), rec(2, True, True)])
+    assert [(r["level"], r["triangles"]) for r in rows] == [(1, 80), (2, 320)]
+    r1, r2 = rows
+    assert (r1["invalid_as_evaluated"], r1["invalid"], r1["repaired"]) == (2, 1, 1)
+    assert r1["repairs_attempted"] == 2 and r1["repaired_vertices_max"] == 6
+    assert r1["repaired_index_change_max"] == 0.004
+    assert r1["refused_index_change_min"] == 0.03
+    assert (r2["invalid_as_evaluated"], r2["invalid"], r2["repaired"]) == (0, 0, 0)
