@@ -6,6 +6,8 @@ Sources and validation
   anm         Garboczi anm files: read_anm, write_anm, evaluate_anm
   validate    validate_surface: open/non-manifold/orientation/shells/genus/intersections/size;
               surface_defects: valid / defects of an output surface as it is (no repair)
+  repair      repair_output: untangle a folded output locally, kept only if every index
+              moves < 1 % (the record says what moved)
   star        is_star_shaped: ray test about the centroid, multi-hit fraction
   nonstar     strict census (every fold counts, trimesh ray-triangle test) of a data set
   ct          voxel stacks (npy, TIFF, slices, HDF5) → median, Otsu, labels, marching cubes,
@@ -25,12 +27,14 @@ Spherical harmonics
   reconstruct reconstruct(surface, variant, nmax, level) → (SHModel, Surface, stats);
               resample_on_geodesic: an input on the geodesic grid through its sphere map
   convergence error against run time over nmax (point-to-mesh distances, volume)
-  geometry    point-surface distance (trimesh), one- and two-sided (Hausdorff) errors
+  geometry    point-surface distance (trimesh), within-distance test, one- and two-sided
+              (Hausdorff) errors
 Measures
   indices     shape_indices: L, I, S, elongation, flatness, Ar, sphericity, convexity, roundness
               (compared on 1280-triangle surfaces: ROUNDNESS_FACES)
   inscribed   largest inscribed sphere (distance field, 1 % of radius)
-  curvature, roundness   discrete curvature (Meyer et al. 2003), 3-D roundness (Zhao & Wang)
+  curvature, roundness   discrete curvature (Meyer et al. 2003; angle deficit by trimesh),
+              3-D roundness (Zhao & Wang)
   quality     n_A, n_H, valence of surface meshes
 warn        the commands' warnings, one line each
 The commands `hpcfdem shapes` and `hpcfdem grains`: hpcfdem.cli.shapes, hpcfdem.cli.grains

@@ -4,6 +4,7 @@ Public
 ------
 mixed_areas(v, f)                 (n,) Voronoi/mixed area A_mixed of each vertex [m²]
 vertex_normals(v, f)              (n, 3) unit outward normals (area-weighted face normals)
+angle_deficits(v, f)              (n,) 2π − Σ corner angles [rad] (trimesh's vertex_defects)
 curvatures(v, f)                  dict of (n,) arrays: mean H, gauss K, k1 ≥ k2 [1/m], area
 smooth_vertex_field(x, v, f, A)   one-ring, area-weighted average of a vertex field
 
@@ -18,6 +19,14 @@ Equations (Meyer et al. 2003, "Discrete differential-geometry operators for tria
 A_mixed is the Voronoi area of the vertex in its non-obtuse triangles, and area/2 (obtuse
 at the vertex) or area/4 (obtuse elsewhere) otherwise (their Fig. 4 algorithm).
 Vectorised numpy over faces; no loops over vertices.
+
+The angle deficit 2π − Σθ is trimesh's (``Trimesh.vertex_defects``, the same sum).
+The mean curvature stays the cotangent formula above: trimesh's only mean curvature,
+``trimesh.curvature.discrete_mean_curvature_measure``, is another estimator (dihedral
+angles integrated over a ball of a chosen radius, Cohen-Steiner & Morvan 2003), so it
+would change every roundness (its values correlate with H at 0.15 on frag46 surfaces),
+it needs rtree, which the project does not pin, and it ran 8.4x slower than the formula
+above (``python -m hpcfdem.bench.geometry``).
 """
 
 from __future__ import annotations
@@ -75,6 +84,18 @@ def vertex_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     return nv / np.where(ln > 0, ln, 1.0)
 
 
+def angle_deficits(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """2π − Σ θ (n,) [rad]: the angle deficit of every vertex over its triangles' corners.
+
+    ``v`` (n, 3), ``f`` (m, 3); trimesh's ``vertex_defects`` (2π for a vertex no face uses).
+    """
+    import trimesh
+
+    mesh = trimesh.Trimesh(np.asarray(v, np.float64), np.asarray(f, np.int64), process=False,
+                           validate=False)  # fmt: skip
+    return np.asarray(mesh.vertex_defects, np.float64)
+
+
 def curvatures(v: np.ndarray, f: np.ndarray) -> dict[str, np.ndarray]:
     """Mean, Gaussian and principal curvatures at every vertex (Meyer et al. 2003).
 
@@ -104,10 +125,7 @@ def curvatures(v: np.ndarray, f: np.ndarray) -> dict[str, np.ndarray]:
     kvec = lap / (2.0 * asafe[:, None])
     nrm = vertex_normals(v, f)
     mean = -0.5 * np.einsum("ij,ij->i", kvec, nrm)
-    angle_sum = np.zeros(n)
-    for c in range(3):
-        np.add.at(angle_sum, f[:, c], angles[:, c])
-    gauss = (2.0 * np.pi - angle_sum) / asafe
+    gauss = angle_deficits(v, f) / asafe
     disc = np.sqrt(np.maximum(mean * mean - gauss, 0.0))
     return {
         "mean": mean,

@@ -11,6 +11,7 @@ distance) is then checked exactly, so the result is the exact minimum over all t
 Public
 ------
 point_surface_distance(points, vertices, faces)   (n,) unsigned distances [unit of input]
+within_distance(points, vertices, faces, d)       (n,) bool: is the surface within d?
 two_sided_errors(original, recon)                 one-sided and two-sided errors / d_eq
 """
 
@@ -67,6 +68,36 @@ def point_surface_distance(points: np.ndarray, vertices: np.ndarray,
     np.cumsum(lens[:-1], out=start[1:])
     # lens >= 1 for every point: the k nearest triangles are always candidates again
     return np.minimum.reduceat(d, start)
+
+
+def within_distance(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
+                    d: float) -> np.ndarray:  # fmt: skip
+    """Whether each point (n, 3) lies within ``d`` of the triangle mesh: (n,) bool.
+
+    The same as ``point_surface_distance(points, vertices, faces) <= d``, with only the
+    triangles that can be that close checked: a triangle within d of p has its centroid
+    within d + (largest centroid-to-vertex distance) of p, and those are all tested
+    exactly. Cheap for points far from the surface, where the full distance query has to
+    search a wide ball.
+    """
+    from scipy.spatial import cKDTree
+
+    pts = np.ascontiguousarray(np.atleast_2d(points), np.float64)
+    v = np.ascontiguousarray(vertices, np.float64)
+    tri = v[np.ascontiguousarray(faces, np.int64)]
+    cen = tri.mean(axis=1)
+    rmax = float(np.linalg.norm(tri - cen[:, None, :], axis=2).max())
+    cand = cKDTree(cen).query_ball_point(pts, d + rmax + 1e-12 * (1.0 + np.abs(pts).max()))
+    n = len(pts)
+    lens = np.fromiter((len(c) for c in cand), dtype=np.int64, count=n)
+    out = np.zeros(n, bool)
+    if lens.sum() == 0:
+        return out
+    t_idx = np.fromiter((t for c in cand for t in c), dtype=np.int64, count=int(lens.sum()))
+    p_idx = np.repeat(np.arange(n), lens)
+    near = _pair_distances(pts, tri, p_idx, t_idx) <= d
+    np.logical_or.at(out, p_idx[near], True)
+    return out
 
 
 def two_sided_errors(original, recon) -> dict:

@@ -19,7 +19,10 @@ grain is star-shaped when the fraction is ≤ ``tol`` (default 0: no multi-hit r
 
 The rays are cast by a numba Möller–Trumbore kernel: trimesh's ray queries need rtree
 (or embree), which the project does not pin. The distances of :func:`pocket_depth` are
-trimesh's closest points (:mod:`hpcfdem.shapes.geometry`).
+trimesh's closest points (:mod:`hpcfdem.shapes.geometry`). :func:`is_star_shaped` collects
+the gap points of all multi-hit rays in one kernel call and asks one query whether the
+surface lies within the floor of each (:func:`hpcfdem.shapes.geometry.within_distance`),
+so its verdict equals the ray-by-ray :func:`pocket_depth` test at a fraction of the cost.
 
 Public
 ------
@@ -27,6 +30,7 @@ fibonacci_directions(n) -> (n, 3)
 ray_hits(surface, center, directions) -> (counts, spans) per ray
 ray_hit_counts(surface, center, directions) -> (n,) distinct crossings per ray
 pocket_depth(surface, center, direction) -> depth of the re-entrant gap [m]
+pocket_depths(surface, center, directions) -> (k,) the same for many rays, one query
 is_star_shaped(surface, n_rays=4000, center="volume", tol=0.0) -> (bool, fraction)
 """
 
@@ -35,7 +39,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .geometry import point_surface_distance
+from .geometry import point_surface_distance, within_distance
 from .surface import Surface, enclosed_volume, equivalent_diameter, volume_centroid
 
 MIN_DEPTH = 0.02  # re-entrant gaps shallower than 2 % of the radius (~1 voxel): mesh noise
@@ -51,6 +55,38 @@ def fibonacci_directions(n: int) -> np.ndarray:
 
 
 @njit(cache=True)
+def _hit_time(v, f, i, c, d0, d1, d2):
+    """Distance t along the ray c + t·d to triangle i (Möller–Trumbore), or -1 if none."""
+    a, b, cc = f[i, 0], f[i, 1], f[i, 2]
+    e10 = v[b, 0] - v[a, 0]
+    e11 = v[b, 1] - v[a, 1]
+    e12 = v[b, 2] - v[a, 2]
+    e20 = v[cc, 0] - v[a, 0]
+    e21 = v[cc, 1] - v[a, 1]
+    e22 = v[cc, 2] - v[a, 2]
+    p0 = d1 * e22 - d2 * e21
+    p1 = d2 * e20 - d0 * e22
+    p2 = d0 * e21 - d1 * e20
+    det = e10 * p0 + e11 * p1 + e12 * p2
+    if det == 0.0:
+        return -1.0
+    inv = 1.0 / det
+    s0 = c[0] - v[a, 0]
+    s1 = c[1] - v[a, 1]
+    s2 = c[2] - v[a, 2]
+    u = (s0 * p0 + s1 * p1 + s2 * p2) * inv
+    if u < 0.0 or u > 1.0:
+        return -1.0
+    q0 = s1 * e12 - s2 * e11
+    q1 = s2 * e10 - s0 * e12
+    q2 = s0 * e11 - s1 * e10
+    w = (d0 * q0 + d1 * q1 + d2 * q2) * inv
+    if w < 0.0 or u + w > 1.0:
+        return -1.0
+    return (e20 * q0 + e21 * q1 + e22 * q2) * inv
+
+
+@njit(cache=True)
 def _ray_counts(v, f, c, dirs, same_tol):
     nr = dirs.shape[0]
     m = f.shape[0]
@@ -61,35 +97,7 @@ def _ray_counts(v, f, c, dirs, same_tol):
         d0, d1, d2 = dirs[r, 0], dirs[r, 1], dirs[r, 2]
         nh = 0
         for i in range(m):
-            a = f[i, 0]
-            b = f[i, 1]
-            cc = f[i, 2]
-            e10 = v[b, 0] - v[a, 0]
-            e11 = v[b, 1] - v[a, 1]
-            e12 = v[b, 2] - v[a, 2]
-            e20 = v[cc, 0] - v[a, 0]
-            e21 = v[cc, 1] - v[a, 1]
-            e22 = v[cc, 2] - v[a, 2]
-            p0 = d1 * e22 - d2 * e21
-            p1 = d2 * e20 - d0 * e22
-            p2 = d0 * e21 - d1 * e20
-            det = e10 * p0 + e11 * p1 + e12 * p2
-            if det == 0.0:
-                continue
-            inv = 1.0 / det
-            s0 = c[0] - v[a, 0]
-            s1 = c[1] - v[a, 1]
-            s2 = c[2] - v[a, 2]
-            u = (s0 * p0 + s1 * p1 + s2 * p2) * inv
-            if u < 0.0 or u > 1.0:
-                continue
-            q0 = s1 * e12 - s2 * e11
-            q1 = s2 * e10 - s0 * e12
-            q2 = s0 * e11 - s1 * e10
-            w = (d0 * q0 + d1 * q1 + d2 * q2) * inv
-            if w < 0.0 or u + w > 1.0:
-                continue
-            t = (e20 * q0 + e21 * q1 + e22 * q2) * inv
+            t = _hit_time(v, f, i, c, d0, d1, d2)
             if t > 0.0:
                 ts[nh] = t
                 nh += 1
@@ -112,22 +120,7 @@ def _one_ray_hits(v, f, c, d, same_tol):
     ts = np.empty(m)
     nh = 0
     for i in range(m):
-        a, b, cc = f[i, 0], f[i, 1], f[i, 2]
-        e1 = v[b] - v[a]
-        e2 = v[cc] - v[a]
-        p = np.cross(d, e2)
-        det = np.dot(e1, p)
-        if det == 0.0:
-            continue
-        s = c - v[a]
-        u = np.dot(s, p) / det
-        if u < 0.0 or u > 1.0:
-            continue
-        q = np.cross(s, e1)
-        w = np.dot(d, q) / det
-        if w < 0.0 or u + w > 1.0:
-            continue
-        t = np.dot(e2, q) / det
+        t = _hit_time(v, f, i, c, d[0], d[1], d[2])
         if t > 0.0:
             ts[nh] = t
             nh += 1
@@ -163,6 +156,76 @@ def pocket_depth(surface: Surface, center: np.ndarray, direction: np.ndarray) ->
     if not gaps:
         return 0.0
     return float(point_surface_distance(np.array(gaps), v, f).max())
+
+
+@njit(cache=True)
+def _gap_points(v, f, c, dirs, same_tol):
+    """Points at 1/4, 1/2, 3/4 of every re-entrant gap of each ray, as :func:`pocket_depth`.
+
+    Returns ``(points (k, 3), owner (k,) ray index, n_hits (len(dirs),))``; a ray with the
+    crossings t1 < t2 < … has the gaps (t1, t2), (t3, t4), …, so n_hits // 2 of them.
+    """
+    nr = dirs.shape[0]
+    n_hits = np.zeros(nr, np.int64)
+    total = 0
+    for r in range(nr):
+        n_hits[r] = _one_ray_hits(v, f, c, dirs[r], same_tol).shape[0]
+        total += 3 * (n_hits[r] // 2)
+    pts = np.empty((total, 3))
+    owner = np.empty(total, np.int64)
+    k = 0
+    for r in range(nr):
+        if n_hits[r] < 2:
+            continue
+        d = dirs[r]
+        t = _one_ray_hits(v, f, c, d, same_tol)
+        for g in range(0, t.shape[0] - 1, 2):
+            for s in (0.25, 0.5, 0.75):
+                tt = t[g] + s * (t[g + 1] - t[g])  # the same operations as pocket_depth
+                pts[k] = c + d * tt
+                owner[k] = r
+                k += 1
+    return pts, owner, n_hits
+
+
+def _gaps_of(surface: Surface, center, directions):
+    """(v, f, gap points, their ray, crossings per ray) of :func:`_gap_points`."""
+    v = np.ascontiguousarray(surface.vertices, np.float64)
+    f = np.ascontiguousarray(surface.faces, np.int64)
+    d = np.ascontiguousarray(np.atleast_2d(directions), np.float64)
+    size = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
+    return (v, f, *_gap_points(v, f, np.asarray(center, np.float64), d, 1e-9 * size))
+
+
+def pocket_depths(surface: Surface, center: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Depth [m] of the deepest re-entrant gap of each ray (k,) from ``center``.
+
+    Equal to :func:`pocket_depth` for every direction of ``directions`` (k, 3): one kernel
+    call casts the rays and places the gap points, one point–surface distance query
+    measures them all. 0 for a ray with one crossing, inf for a ray with none.
+    """
+    v, f, pts, owner, n_hits = _gaps_of(surface, center, directions)
+    depth = np.zeros(len(n_hits))
+    if len(pts):
+        np.maximum.at(depth, owner, point_surface_distance(pts, v, f))
+    depth[n_hits == 0] = np.inf
+    return depth
+
+
+def _deep_gaps(surface: Surface, center: np.ndarray, directions: np.ndarray,
+               depth: float) -> np.ndarray:
+    """``pocket_depths(surface, center, directions) > depth`` (k,) bool, exactly.
+
+    A ray's gap is deeper than ``depth`` when one of its gap points is farther than
+    ``depth`` from the surface; :func:`hpcfdem.shapes.geometry.within_distance` answers
+    that for all points at once without the full distance of points far outside.
+    """
+    v, f, pts, owner, n_hits = _gaps_of(surface, center, directions)
+    deep = n_hits == 0  # no crossing: depth inf
+    if len(pts):
+        far = ~within_distance(pts, v, f, depth)
+        deep[owner[far]] = True
+    return deep
 
 
 def ray_hits(surface: Surface, center: np.ndarray, directions: np.ndarray):
@@ -209,7 +272,7 @@ def is_star_shaped(
     r_eq = 0.5 * equivalent_diameter(enclosed_volume(surface.vertices, surface.faces))
     multi = counts != 1
     if min_depth > 0:
-        for i in np.nonzero(counts > 1)[0]:
-            multi[i] = pocket_depth(surface, c, dirs[i]) > min_depth * r_eq
+        several = np.nonzero(counts > 1)[0]
+        multi[several] = _deep_gaps(surface, c, dirs[several], min_depth * r_eq)
     frac = float(np.count_nonzero(multi)) / n_rays
     return frac <= tol, frac

@@ -83,3 +83,27 @@ def test_strict_and_default_agree_on_deep_pockets():
     strict = is_star_shaped(b, min_depth=0.0)[1]
     default = is_star_shaped(b)[1]
     assert default > 0.03 and strict >= default
+
+
+@pytest.mark.parametrize("bend", [1.2, 2.0, 3.5])
+@pytest.mark.parametrize("min_depth", [0.02, 0.1])
+def test_batched_depths_give_the_ray_by_ray_verdicts(bend, min_depth):
+    b = _banana(bend)
+    from hpcfdem.bench.geometry import star_ray_by_ray
+
+    ref = star_ray_by_ray(b, 2000, min_depth)  # one pocket_depth per multi-hit ray
+    assert 0 < ref < 1  # some rays multi-hit, not all
+    assert is_star_shaped(b, n_rays=2000, min_depth=min_depth)[1] == ref
+
+
+def test_pocket_depths_equal_pocket_depth_per_ray():
+    from hpcfdem.shapes.star import pocket_depth, pocket_depths
+
+    b = _banana(2.0)
+    c = np.array([0.0, 0.0, -0.3])
+    dirs = fibonacci_directions(300)
+    one = np.array([pocket_depth(b, c, d) for d in dirs])
+    assert (one > 0).any() and np.isfinite(one).all()
+    np.testing.assert_array_equal(pocket_depths(b, c, dirs), one)
+    outside = pocket_depths(b, np.array([0.0, 0.0, 50.0]), np.array([[0.0, 0.0, 1.0]]))
+    assert outside[0] == np.inf
