@@ -109,6 +109,10 @@ def run_reconstruct(args) -> int:
         print(f"  two-sided: mean {stats['mean_dist_sym']:.3e} Hausdorff "
               f"{stats['hausdorff_dist']:.3e} d_eq; "
               + ("valid" if stats["valid"] else "INVALID: " + "; ".join(stats["defects"])))
+        if "repair" in stats:
+            rep = stats["repair"]
+            print("  repair: " + ("applied, " if rep["repaired"] else "not applied, ")
+                  + rep["reason"])
         if args.variant == "cartesian":
             print(f"  map: {stats['flipped_faces']} flipped faces, degree {stats['degree']:.6f}, "
                   f"log area ratio std {stats['log_area_ratio_std']:.3f}")

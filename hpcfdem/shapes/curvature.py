@@ -25,7 +25,7 @@ The mean curvature stays the cotangent formula above: trimesh's only mean curvat
 ``trimesh.curvature.discrete_mean_curvature_measure``, is another estimator (dihedral
 angles integrated over a ball of a chosen radius, Cohen-Steiner & Morvan 2003), so it
 would change every roundness (its values correlate with H at 0.15 on frag46 surfaces),
-it needs rtree, which the project does not pin, and it ran 8.4x slower than the formula
+it needs rtree, which the project does not pin, and it ran 7.9x slower than the formula
 above (``python -m hpcfdem.bench.geometry``).
 """
 

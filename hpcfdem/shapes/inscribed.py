@@ -31,7 +31,7 @@ The result is exact for the triangulation to the optimiser tolerance (tests: ico
 ellipsoid, cube and L-shaped solid, all to < 1 % of the radius, usually < 0.1 %).
 The winding-number kernel is numba ``@njit(cache=True)`` over flat arrays: trimesh has
 no generalised winding number, and its containment test (``Trimesh.contains``, ray
-parity) needs rtree, which the project does not pin, and ran 5.7x slower than this kernel
+parity) needs rtree, which the project does not pin, and ran 5.9x slower than this kernel
 on grids of 1728 points over frag46 surfaces (``python -m hpcfdem.bench.geometry``).
 """
 

@@ -107,3 +107,17 @@ def test_reconstruct_records_and_applies_the_repair(monkeypatch, repair):
         assert surface_defects(out.vertices, out.faces)["valid"]
     else:
         assert "repair" not in st
+
+
+def test_the_folded_cartesian_output_of_the_bundled_data_is_repaired():
+    """frag46-12-0, Cartesian SH at nmax 15 on 5120 triangles, folds 9 triangle pairs."""
+    from hpcfdem.shapes.datasets import load_dataset
+
+    grain = [s for s in load_dataset("frag46") if s.name == "frag46-12-0"][0]
+    _, out, st = rc.reconstruct(grain, "cartesian", 15, 4, warn=False)
+    assert st["valid_as_evaluated"] is False and st["valid"] is True
+    rep = st["repair"]
+    assert rep["repaired"] and rep["pairs_before"] > 0 and rep["pairs_left"] == 0
+    assert 0 < rep["moved_vertices"] < 0.01 * len(out.vertices)
+    assert rep["max_index_change"] < 0.01
+    assert surface_defects(out.vertices, out.faces)["valid"]
