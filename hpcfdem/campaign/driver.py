@@ -310,14 +310,14 @@ def run_campaign(cfg: CampaignConfig, out, comm, *, resume: bool = False,
     if cfg.schedule.isolation == "process":
         from .worker import TaskWorker
 
-        worker = TaskWorker(cfg, grains, stage_fn, fields_root(out))
+        worker = TaskWorker(cfg, grains, stage_fn, out)
     exists = comm.bcast(out.exists() if comm.Get_rank() == 0 else None, root=0)
     resumed = bool(resume and exists)
     if resumed:
         store = open_store(out, cfg, tasks, comm, shard)
     else:
         store = create_store(out, cfg, tasks, grains, comm, shard, len(all_tasks))
-    ctx = stages.StageContext(cfg, grains, fields_root(out))
+    ctx = stages.StageContext(cfg, grains, out)
     try:
         if not resumed and comm.Get_rank() == 0:
             _write_grains(store, ctx, tasks)
@@ -468,13 +468,6 @@ def _write_grains(store, ctx, tasks: list[Task]) -> None:
         except Exception as exc:  # a bad grain fails its tasks later, with the reason
             store.write_grain(gi, f"unreadable: {exc}", np.nan, np.nan)
     store.sync()
-
-
-def fields_root(out: Path) -> Path:
-    """The folder of the crush outputs of ``store.fields_grains``: ``<stem>_fields`` beside
-    the campaign file ``out``."""
-    out = Path(out).resolve()
-    return out.parent / f"{out.stem}_fields"
 
 
 def check_comm(comm) -> None:

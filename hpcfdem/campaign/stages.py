@@ -49,6 +49,9 @@ from .store import AREA_BINS, HEIGHT_BINS, VALENCE_MAX, TaskResult
 from .tasks import REFERENCE_SIZE_M, CampaignConfig, Task, level_k
 
 SYNTHETIC = "ellipsoids"
+# the version of what the fit cache holds: bump it when the SH fit, the refits against
+# nmax or the indices they carry change, so that no cached entry of the old code is used
+FIT_CACHE_VERSION = 1
 E_QUARTZ, NU_QUARTZ = 94.4e9, 0.118          # the study's quartz (FDEM-core defaults)
 
 
@@ -111,19 +114,28 @@ def grain_list(cfg: CampaignConfig, comm) -> list[tuple[str, str]]:
 class StageContext:
     """What the tasks of one rank share: the grain surfaces and the SH fit cache.
 
-    ``fits[(grain_index, variant)]`` holds (SH model, fit statistics, error against
+    ``fits[(grain_index, variant)]`` holds (SH model, fit statistics, refits against
     nmax) once fitted on this rank (or in its task process); the driver's scheduler
-    hands tasks of the same key to the same rank. ``checkpoint(res, stage)`` is called
-    with a task's rows so far before its mesh and its crush stage: a no-op in the rank,
+    hands tasks of the same key to the same rank. With ``campaign_file`` given, fits are
+    also kept on disk in ``<stem>_fits/`` beside it (:meth:`load_fit`, :meth:`save_fit`),
+    so that a resumed campaign, another rank or a restarted task process reuses them,
+    and the crush outputs of ``store.fields_grains`` go to ``<stem>_fields/``.
+    ``checkpoint(res, stage)`` is called with a task's rows so far before its mesh and
+    its crush stage: a no-op in the rank,
     a message to the rank in a task process (:mod:`hpcfdem.campaign.worker`), so that a
     task whose process dies there keeps what it had computed.
     """
 
     def __init__(self, cfg: CampaignConfig, grains: list[tuple[str, str]],
-                 fields_root=None):
+                 campaign_file=None):
+        from pathlib import Path
+
         self.cfg = cfg
         self.grains = grains
-        self.fields_root = fields_root
+        out = None if campaign_file is None else Path(campaign_file).resolve()
+        # beside the campaign file: the crush outputs of store.fields_grains, the fit cache
+        self.fields_root = None if out is None else out.parent / f"{out.stem}_fields"
+        self.fits_root = None if out is None else out.parent / f"{out.stem}_fits"
         self.fits: dict = {}
         self._references: dict[int, dict] = {}
         self.n_fits = 0
@@ -167,6 +179,53 @@ class StageContext:
         if len(self.cfg.crush.sizes_m) > 1:
             rel += f"_{task.size_m * 1e3:g}mm"
         return root.parent / rel, rel
+
+    def _fit_file(self, task: Task):
+        """The fit cache file of (grain, variant): its name hashes everything the fit and
+        its refits depend on (data set build, grain, variant, nmax, refit degrees and
+        :data:`FIT_CACHE_VERSION`), so a changed input is never served from the cache."""
+        import hashlib
+        import json
+
+        from .store import dataset_builds
+
+        if self.fits_root is None:
+            return None
+        key = json.dumps({"build": dataset_builds({task.dataset}), "dataset": task.dataset,
+                          "grain": task.grain, "variant": task.variant, "nmax": task.nmax,
+                          "refits": list(self.cfg.shape.refit_degrees),
+                          "version": FIT_CACHE_VERSION}, sort_keys=True)
+        digest = hashlib.sha256(key.encode()).hexdigest()[:16]
+        return self.fits_root / f"{task.grain_index:04d}_{task.variant}_{digest}.pkl"
+
+    def load_fit(self, task: Task):
+        """(model, stats, refits) of the task's grain and variant from the fit cache, or
+        None (no cache, not cached yet, or unreadable: then it is fitted again)."""
+        import pickle
+
+        path = self._fit_file(task)
+        if path is None or not path.is_file():
+            return None
+        try:
+            with path.open("rb") as fh:
+                return pickle.load(fh)
+        except Exception:  # a damaged cache file costs a refit, never a task
+            return None
+
+    def save_fit(self, task: Task, entry) -> None:
+        """Write (model, stats, refits) to the fit cache: a temporary file renamed into
+        place, so a killed process never leaves a partial entry."""
+        import os
+        import pickle
+
+        path = self._fit_file(task)
+        if path is None:
+            return
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".tmp{os.getpid()}")
+        with tmp.open("wb") as fh:
+            pickle.dump(entry, fh)
+        os.replace(tmp, path)
 
     def surface(self, gi: int) -> Surface:
         """The original surface of grain ``gi`` (validated by its data set)."""
@@ -362,6 +421,10 @@ def _fit_or_reuse(task: Task, ctx: StageContext, surface: Surface):
     import warnings
 
     key = (task.grain_index, task.variant)
+    if key not in ctx.fits:
+        cached = ctx.load_fit(task)
+        if cached is not None:
+            ctx.fits[key] = cached
     if key in ctx.fits:
         model, stats, refits = ctx.fits[key]
         return model, stats, refits, True
@@ -391,6 +454,7 @@ def _fit_or_reuse(task: Task, ctx: StageContext, surface: Surface):
         stats[k] = float(model.stats.get(k, np.nan))
     refits = _refits_vs_nmax(surface, model, fit, ctx.cfg.shape.refit_degrees)
     ctx.fits[key] = (model, stats, refits)
+    ctx.save_fit(task, ctx.fits[key])
     ctx.n_fits += 1
     return model, stats, refits, False
 

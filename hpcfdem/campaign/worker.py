@@ -8,7 +8,7 @@ a new child and goes on.
 
     rank (MPI, HDF5)                       child (no MPI, no HDF5)
     ────────────────                       ───────────────────────
-    start: (cfg, grains, stage_fn, ...) ─► StageContext(cfg, grains, fields_root)
+    start: (cfg, grains, stage_fn, ...) ─► StageContext(cfg, grains, campaign_file)
     send task ───────────────────────────► stage_fn(task, ctx, SerialComm(), res)
               ◄─── ("checkpoint", stage, res)   before the mesh and the crush stage
               ◄─── ("done", res, error, fits, cpu)   the task's rows, its error ('' if
@@ -30,7 +30,7 @@ every task stores the same rows whether its fit was cached or not.
 
 Public
 ------
-TaskWorker(cfg, grains, stage_fn, fields_root)
+TaskWorker(cfg, grains, stage_fn, campaign_file)
                                      a rank's child process: run(task) -> (res, error, fits)
 WorkerCrashError                     the failure recorded for a task whose process died
 SerialComm                           the one-rank communicator stage functions get in the child
@@ -120,7 +120,7 @@ def _child_main(fd: int) -> None:
         return
     if start is None:
         return
-    cfg, grains, stage_fn, fields_root, rank_pid = start
+    cfg, grains, stage_fn, campaign_file, rank_pid = start
     if os.getppid() != rank_pid:
         return                                          # the rank is already gone
     from .driver import limit_threads
@@ -131,7 +131,7 @@ def _child_main(fd: int) -> None:
         import numpy  # noqa: F401  (load BLAS so that its thread count can be set)
 
         limit_threads(cfg.schedule.threads_per_rank)
-    ctx = StageContext(cfg, grains, fields_root)
+    ctx = StageContext(cfg, grains, campaign_file)
     ctx.checkpoint = lambda res, stage: conn.send(("checkpoint", stage, res))
     comm = SerialComm()
     while True:
@@ -172,8 +172,8 @@ class TaskWorker:
 
     Parameters
     ----------
-    cfg, grains, fields_root : the campaign, its grains and the crush output root,
-        given to the child's StageContext
+    cfg, grains, campaign_file : the campaign, its grains and its file (beside which the
+        crush outputs and the fit cache are kept), given to the child's StageContext
     stage_fn : ``f(task, ctx, comm, res)``, a module-level function (it is pickled by
                name into the child)
 
@@ -184,7 +184,7 @@ class TaskWorker:
     its last task (a reaped child's CPU time is in ``RUSAGE_CHILDREN`` of the rank).
     """
 
-    def __init__(self, cfg, grains, stage_fn, fields_root=None):
+    def __init__(self, cfg, grains, stage_fn, campaign_file=None):
         from ..errors import ConfigError
 
         try:
@@ -195,7 +195,7 @@ class TaskWorker:
                 f"process ({exc}); define it at module level or set "
                 "schedule.isolation = \"none\"") from None
         self.cfg, self.grains, self.stage_fn = cfg, grains, stage_fn
-        self.fields_root = fields_root
+        self.campaign_file = campaign_file
         self.proc: subprocess.Popen | None = None
         self.conn = None
         self.crashes = 0
@@ -212,7 +212,7 @@ class TaskWorker:
             close_fds=True)
         theirs.close()                     # only the child holds its end: EOF when it dies
         self.conn = Connection(mine.detach())
-        self.conn.send((self.cfg, self.grains, self.stage_fn, self.fields_root,
+        self.conn.send((self.cfg, self.grains, self.stage_fn, self.campaign_file,
                         os.getpid()))
         self.started += 1
 

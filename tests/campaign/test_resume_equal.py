@@ -3,6 +3,8 @@ geodesic surfaces, indices, gmsh tets) interrupted after its first task and resu
 equals the uninterrupted one in every dataset but timings and placement, although the
 resumed run fits again what the uninterrupted one took from its fit cache."""
 
+import shutil
+
 import numpy as np
 import pytest
 
@@ -45,6 +47,7 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path):
         run_campaign(campaign_from_dict({**JOB, "schedule": {"isolation": "none"}}), part,
                      MPI.COMM_SELF, stage_fn=first_task_only, progress=None)
     assert read_campaign(part)["meta/done"].sum() == 1
+    shutil.rmtree(tmp_path / "part_fits")   # the resumed run fits again, not from disk
     s = run_campaign(cfg, part, MPI.COMM_SELF, resume=True, progress=None)
     assert s["resumed"] and s["ran_now"] == 7 and s["failed"] == 0
 
@@ -56,3 +59,27 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path):
     report = compare_campaigns(a, b)
     assert len(report) > 30
     assert [(k, why) for k, ok, why in report if not ok] == []
+
+
+def test_fits_on_disk_are_reused_and_give_the_same_rows(tmp_path):
+    """A campaign run again beside its fit cache (``<stem>_fits/``) fits nothing and
+    stores the same rows; a changed refit list is fitted anew."""
+    from mpi4py import MPI
+
+    from hpcfdem.campaign.driver import run_campaign
+    from hpcfdem.campaign.tasks import campaign_from_dict
+
+    cfg = campaign_from_dict(JOB)
+    first = run_campaign(cfg, tmp_path / "c.h5", MPI.COMM_SELF, progress=None)
+    assert first["fits_computed"] == 4 and len(list((tmp_path / "c_fits").iterdir())) == 4
+    a = read_campaign(tmp_path / "c.h5")
+    (tmp_path / "c.h5").unlink()
+    again = run_campaign(cfg, tmp_path / "c.h5", MPI.COMM_SELF, progress=None)
+    assert again["fits_computed"] == 0 and again["failed"] == 0
+    b = read_campaign(tmp_path / "c.h5")
+    assert b["meta/fit_reused"].all()
+    assert [(k, why) for k, ok, why in compare_campaigns(a, b) if not ok] == []
+    other = campaign_from_dict({**JOB, "shape": {**JOB["shape"], "refit_degrees": [3]}})
+    (tmp_path / "c.h5").unlink()
+    assert run_campaign(other, tmp_path / "c.h5", MPI.COMM_SELF,
+                        progress=None)["fits_computed"] == 4
