@@ -21,7 +21,15 @@ import warnings
 
 import numpy as np
 
-from .study import INDEX_KEYS, INDEX_LABELS, fluctuation, mesh_quality, nmax_errors, raw_curve
+from .study import (
+    INDEX_KEYS,
+    INDEX_LABELS,
+    datasets_of,
+    fluctuation,
+    mesh_quality,
+    nmax_errors,
+    raw_curve,
+)
 
 SUPPORTS, CONTRADICTS, PARTLY = "supports", "contradicts", "partly"
 NOT_MEASURED = "not measured in this file"
@@ -30,9 +38,11 @@ STUDY_PEAK_N = 55.0        # the study's peak force [N]
 PEAK_TOLERANCE = 0.2       # "≈": within ±20 %
 
 CRITERIA = {
-    "ar5": "mean relative error of Ar < 5 % at nmax = 5, each variant",
-    "rest10": "worst mean relative error of R, S, CX < 5 % at nmax = 10, each variant",
-    "all15": "worst mean relative error of Ar, R, S, CX < 3 % at nmax = 15, each variant",
+    "ar5": "mean relative error of Ar < 5 % at nmax = 5, each variant and data set",
+    "rest10": "worst mean relative error of R, S, CX < 5 % at nmax = 10, each variant and "
+              "data set",
+    "all15": "worst mean relative error of Ar, R, S, CX < 3 % at nmax = 15, each variant "
+             "and data set",
     "bumps": "on non-star grains, spherical SH has more invalid surfaces than Cartesian "
              "and a larger median max distance / d_eq (valid pairs of the same grain and "
              "level)",
@@ -127,14 +137,19 @@ def _nmax_rows(d: dict) -> list[dict]:
             continue
         k = int(np.flatnonzero(ne["degrees"] == n)[0])
         parts, holds = [], []
-        for v, errs in ne["errors"].items():
-            e = {kk: errs[kk][k] for kk in keys}
-            worst = max(e, key=lambda kk: e[kk] if np.isfinite(e[kk]) else -1.0)
-            if not np.isfinite(e[worst]):
-                continue
-            parts.append(f"{v}: {_pct(e[worst])} ({INDEX_LABELS[worst]}, "
-                         f"{ne['n'][v]} grains)")
-            holds.append(bool(e[worst] < tol))
+        # judged per data set (real sands and fragments differ), each variant
+        sets = datasets_of(d)
+        for ds in sets:
+            nd = nmax_errors(d, ds) if len(sets) > 1 else ne
+            for v, errs in nd["errors"].items():
+                e = {kk: errs[kk][k] for kk in keys}
+                worst = max(e, key=lambda kk: e[kk] if np.isfinite(e[kk]) else -1.0)
+                if not nd["n"].get(v) or not np.isfinite(e[worst]):
+                    continue
+                where = f"{ds} {v}" if len(sets) > 1 else v
+                parts.append(f"{where}: {_pct(e[worst])} ({INDEX_LABELS[worst]}, "
+                             f"{nd['n'][v]} grains)")
+                holds.append(bool(e[worst] < tol))
         out.append(_row(key, claim, "; ".join(parts) or "no valid refit", judge(holds)))
     return out
 

@@ -30,7 +30,8 @@ Public
 INDEX_KEYS, INDEX_LABELS           the four indices of Figs 3-4 and their symbols
 MCDOWELL_MODULUS, MCDOWELL_MEAN_N  McDowell's 1 mm quartz: Weibull modulus, mean force
 mcdowell_scale_Pa(d)               characteristic strength σ0 of McDowell's distribution
-nmax_errors(d)                     the Fig. 3 numbers: method, degrees, mean errors per variant
+nmax_errors(d, dataset)            the Fig. 3 numbers: method, degrees, mean errors per variant
+datasets_of(d)                     the data sets of the file's tasks
 quality_metrics(area_pdf, height_pdf, valence)   std n_A, mean |n_H − 1|, valence-6 share
 pick_grain(d, name)                the grain of Fig. 7
 fluctuation(disp, force)           excess variation of the force before its peak
@@ -92,8 +93,13 @@ def _first_per_grain(d: dict, sel: np.ndarray) -> np.ndarray:
     return rows[np.sort(first)]
 
 
-def nmax_errors(d: dict) -> dict:
-    """The numbers of Fig. 3.
+def datasets_of(d: dict) -> list[str]:
+    """The data sets of the file's tasks, in campaign order."""
+    return list(dict.fromkeys(d["meta/dataset"].tolist()))
+
+
+def nmax_errors(d: dict, dataset: str | None = None) -> dict:
+    """The numbers of Fig. 3 (over the grains of ``dataset``, or all).
 
     Returns {"method": "indices" | "rms:refit" | "rms:truncation" | None, "degrees": (N,) int,
     "quantity": what the values are, "errors": {variant: {key: (N,)}} mean over grains,
@@ -105,6 +111,8 @@ def nmax_errors(d: dict) -> dict:
     """
     out = {"method": None, "degrees": np.zeros(0, int), "errors": {}, "n": {},
            "quantity": ""}
+    mine = np.ones(d["meta/done"].shape, bool) if dataset is None else (
+        d["meta/dataset"] == dataset)
     if "shapes/nmax_indices" in d and "grains/indices" in d:
         cols = d["shapes/nmax_indices@columns"]
         gcols = d["grains/indices@columns"]
@@ -112,7 +120,7 @@ def nmax_errors(d: dict) -> dict:
         out.update(method="indices", degrees=np.arange(1, idx.shape[1]),
                    quantity="mean relative error of the index, refit at each nmax")
         for v in d["variants"]:
-            rows = _first_per_grain(d, d["valid"] & (d["meta/variant"] == v))
+            rows = _first_per_grain(d, d["valid"] & mine & (d["meta/variant"] == v))
             gi = d["meta/grain_index"][rows]
             out["n"][v] = int(rows.size)
             out["errors"][v] = {}
@@ -132,7 +140,7 @@ def nmax_errors(d: dict) -> dict:
                    "refit at each nmax" if method == "refit" else
                    "nmax fit truncated to degree n"))
     for v in d["variants"]:
-        rows = _first_per_grain(d, d["valid"] & (d["meta/variant"] == v)
+        rows = _first_per_grain(d, d["valid"] & mine & (d["meta/variant"] == v)
                                 & np.isfinite(e).any(axis=1))
         out["n"][v] = int(rows.size)
         out["errors"][v] = {"rms_dist": _nanmean(e[rows, 1:]) if rows.size
@@ -142,16 +150,23 @@ def nmax_errors(d: dict) -> dict:
 
 def plot_fig3(d: dict, path: Path) -> tuple[Path, dict]:
     """Fig. 3: mean relative error of Ar, R, S, CX against nmax (one panel each), both
-    variants; or the truncation fallback (one panel, title saying so)."""
+    variants, one line style per data set; or the truncation fallback (one panel, title
+    saying so). Returns (path, the numbers over all grains)."""
     plt = _plt()
     ne = nmax_errors(d)
     if ne["method"] == "indices":
         fig, ax = plt.subplots(1, 4, figsize=(11, 2.8), squeeze=False)
+        sets = datasets_of(d)
+        per = {ds: nmax_errors(d, ds) for ds in sets} if len(sets) > 1 else {"": ne}
         for j, k in enumerate(INDEX_KEYS):
             a = ax[0, j]
-            for v in d["variants"]:
-                a.semilogy(ne["degrees"], 100 * ne["errors"][v][k], "o-", ms=3,
-                           label=f"{v} ({ne['n'][v]} grains)")
+            for m, (ds, e) in enumerate(per.items()):
+                for c, v in enumerate(d["variants"]):
+                    if not e["n"].get(v):
+                        continue
+                    a.semilogy(e["degrees"], 100 * e["errors"][v][k],
+                               ["o-", "s--", "^:"][m % 3], ms=3, color=f"C{c}",
+                               label=f"{v}{', ' + ds if ds else ''} ({e['n'][v]} grains)")
             a.axhline(5, color="0.6", lw=0.6, ls="--")
             a.axhline(3, color="0.6", lw=0.6, ls=":")
             a.set_title(INDEX_LABELS[k], fontsize=9)

@@ -249,3 +249,25 @@ def test_fig3_falls_back_to_the_rms_distance_and_says_how_it_was_made(campaign, 
     rows = {r["key"]: r for r in claims_table(d)}
     assert rows["ar5"]["verdict"] == "not measured in this file"
     assert "refits at each nmax, not their indices" in rows["ar5"]["measured"]
+
+
+def test_nmax_claims_are_judged_per_data_set(campaign):
+    """Real sands and fragments converge differently: a claim that holds for one data set
+    and fails for the other is "partly", with both named."""
+    import h5py
+
+    from hpcfdem.report.campaign import load
+    from hpcfdem.report.claims import claims_table
+
+    _add_refits(campaign, 0.01)
+    with h5py.File(campaign, "r+") as f:
+        gi = f["meta/grain_index"][...]
+        ds = np.where(gi >= 3, b"frag", b"sand")
+        f["meta/dataset"][...] = ds
+        idx = f["shapes/nmax_indices"][...]
+        idx[gi >= 3, 5, INDEX_COLUMNS.index("aspect_ratio")] = 0.8 * 1.10   # 10 % off
+        f["shapes/nmax_indices"][...] = idx
+    row = {r["key"]: r for r in claims_table(load(campaign))}["ar5"]
+    assert row["verdict"] == "partly"
+    assert "sand spherical: 1.0 %" in row["measured"] and "frag cartesian: 10.0 %" in row[
+        "measured"]
