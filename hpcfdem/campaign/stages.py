@@ -163,8 +163,12 @@ class StageContext:
 
             s = self.surface(gi)
             pa, ph, hist = surface_quality(s.vertices, s.faces)
-            self._references[gi] = {"indices": original_indices(s), "area_pdf": pa,
-                                    "height_pdf": ph, "valence_hist": hist}
+            ref = {"area_pdf": pa, "height_pdf": ph, "valence_hist": hist}
+            try:
+                ref["indices"] = original_indices(s)
+            except Exception as exc:  # the grain's own tasks go on; its errors stay NaN
+                ref["error"] = f"{type(exc).__name__}: {exc}"
+            self._references[gi] = ref
         return self._references[gi]
 
     def fields_dir(self, task: Task):
@@ -509,6 +513,8 @@ def _shape_stage(task: Task, ctx: StageContext, res: TaskResult) -> Surface:
     res.stats["nonstar_spherical"] = bool(star == 0 and task.variant == "spherical")
     model, fstats, (curve, nmax_idx), reused = _fit_or_reuse(task, ctx, orig)
     res.grain = ctx.reference(task.grain_index)
+    if "error" in res.grain:
+        res.stats["reference_error"] = res.grain["error"]
     res.fit_reused = reused
     res.nmax_rms_dist = curve.copy()
     res.nmax_indices = nmax_idx.copy()

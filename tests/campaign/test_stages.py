@@ -124,3 +124,22 @@ def test_crush_stage_through_the_driver(tmp_path):
         peak = np.nanmax(d["crush/raw_force"][r, :n])
         assert peak == pytest.approx(crush["peak_force_N"])
         assert np.isfinite(d["crush/force"][r]).all()      # the grid ends at the travel
+
+
+def test_a_source_reference_that_fails_leaves_the_task_ok(tmp_path, monkeypatch):
+    """The source surface's own indices are the reference of the errors, not a stage of
+    the task: when they cannot be computed the task goes on and says why."""
+    import json
+
+    import hpcfdem.report.shapes as rs
+
+    def broken(surface):
+        raise ValueError("no sphere map")
+
+    monkeypatch.setattr(rs, "original_indices", broken)
+    d = _run(tmp_path, "shape", schedule={"isolation": "none"})
+    assert (d["meta/status"] == 1).all()
+    assert np.isnan(d["grains/indices"][0]).all()
+    assert d["grains/valence_hist"][0].sum() == 642          # the mesh quality still there
+    assert json.loads(d["shapes/stats_json"][0])["reference_error"] == (
+        "ValueError: no sphere map")
