@@ -42,7 +42,10 @@ Imbalance of a run: busy time per rank b_r (sum of its task wall times),
 imbalance = max(b) / mean(b) − 1, efficiency = Σ b / (ranks · wall); both are stored
 in the run record (``/meta/runs``) with the scheduling policy and the CPU time of each
 rank, its task processes included (cpu_s / busy_s well below 1 means the cores were
-shared with other work).
+shared with other work). The record is written when the run starts (status
+``started``, with its code's git hash and host) and completed at its end (status
+``finished``): a run killed part-way stays on record, so a campaign spread over
+sessions says which code ran when.
 
 Public
 ------
@@ -318,7 +321,20 @@ def run_campaign(cfg: CampaignConfig, out, comm, *, resume: bool = False,
     else:
         store = create_store(out, cfg, tasks, grains, comm, shard, len(all_tasks))
     ctx = stages.StageContext(cfg, grains, out)
+    slot = None
+    record: dict = {}
     try:
+        if comm.Get_rank() == 0:
+            # a run is on record from its start: one killed before its end stays
+            # "started", with the code and the time that ran its tasks
+            from ..provenance import provenance
+
+            prov = provenance()
+            record = {"status": "started", "started_utc": prov["created_utc"],
+                       "git_hash": prov["git_hash"], "hpcfdem_version": prov["hpcfdem_version"],
+                       "host": prov["host"], "ranks": comm.Get_size(), "resumed": resumed,
+                       "policy": cfg.schedule.policy}
+            slot = store.append_run(record)
         if not resumed and comm.Get_rank() == 0:
             _write_grains(store, ctx, tasks)
         comm.Barrier()
@@ -380,7 +396,7 @@ def run_campaign(cfg: CampaignConfig, out, comm, *, resume: bool = False,
         }
         summary = comm.bcast(summary, root=0)
         if comm.Get_rank() == 0:
-            store.append_run(summary)
+            store.append_run({**record, **summary, "status": "finished"}, slot)
     finally:
         if worker is not None:
             worker.close()

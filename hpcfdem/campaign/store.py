@@ -500,19 +500,23 @@ class CampaignStore:
         """The run records stored so far."""
         return [json.loads(r) for r in self.f["meta/runs"][...] if r]
 
-    def append_run(self, run: dict) -> None:
-        """Store one run record in the first free row of /meta/runs (rank-local write)."""
+    def append_run(self, run: dict, slot: int | None = None) -> int:
+        """Store one run record in row ``slot`` of /meta/runs, or the first free row
+        (rank-local write); returns the row."""
         rows = self.f["meta/runs"][...]
-        free = np.flatnonzero(rows == b"")
-        if free.size == 0:
-            raise StoreError(f"{self.path}: /meta/runs is full ({len(rows)} runs)")
+        if slot is None:
+            free = np.flatnonzero(rows == b"")
+            if free.size == 0:
+                raise StoreError(f"{self.path}: /meta/runs is full ({len(rows)} runs)")
+            slot = int(free[0])
         text = json.dumps(run).encode()
         if len(text) > 16384:
             run = {k: v for k, v in run.items() if k != "busy_s"}
             text = json.dumps(run).encode()[:16384]
-        self.f["meta/runs"][int(free[0])] = text
+        self.f["meta/runs"][slot] = text
         self.f["weibull/done"][0] = 1 if run.get("weibull") else 0
         self.sync()
+        return slot
 
     def close(self) -> None:
         """Close collectively."""

@@ -333,6 +333,11 @@ def make_report(path, out, spheres=(), fields=(), grain: str | None = None,
         lines += ["", "## Runs", "", "| # | ranks | policy | ran | wall [s] | imbalance | "
                   "efficiency |", "|---|---|---|---|---|---|---|"]
         for i, r in enumerate(runs):
+            if r.get("status") == "started":       # killed or still running: no figures
+                lines.append(f"| {i} | {r.get('ranks', '')} | {r.get('policy', '')} | "
+                             f"stopped before its end (started {r.get('started_utc')}, "
+                             f"code {str(r.get('git_hash'))[:10]}) | | | |")
+                continue
             lines.append(f"| {i} | {r['ranks']} | {r['policy']} | {r['ran_now']} | "
                          f"{r['wall_s']} | {r['imbalance']:.1%} | {r['efficiency']:.1%} |")
     if failed.size:

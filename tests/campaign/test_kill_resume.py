@@ -134,7 +134,10 @@ def test_kill_and_resume_equals_uninterrupted(tmp_path, reference, how):
     np.testing.assert_array_equal(d["meta/t_start_unix"][done], started[done])
     assert (d["meta/attempt"][done] == 1).all() and (d["meta/attempt"] <= 2).all()
     runs = d["attrs"]["runs"]
-    assert len(runs) == 1 and runs[0]["resumed"] and runs[0]["skipped"] == done.sum()
-    assert runs[0]["ran_now"] == N_TASKS - done.sum()
+    # the killed run is on record from its start, with the code that ran its tasks
+    assert [r["status"] for r in runs] == ["started", "finished"]
+    assert runs[0]["git_hash"] == runs[1]["git_hash"] and not runs[0]["resumed"]
+    assert runs[1]["resumed"] and runs[1]["skipped"] == done.sum()
+    assert runs[1]["ran_now"] == N_TASKS - done.sum()
     # every dataset but timings and placement (attempt is checked above)
     assert [(k, why) for k, ok, why in compare_campaigns(reference, d) if not ok] == []
