@@ -40,7 +40,7 @@ class CrushSummary(Mapping):
     platen_velocity_m_per_s, steps, final_disp_m. Cost: wall_s, s_per_step, phase_s
     (seconds per phase of the step), state_bytes. Run: ranks, halo_bytes_per_step,
     contact_bytes_sent, partition (the partitioner's statistics, None on one process),
-    cohesive_law (law_summary), mesh_meta (scale, rotation, tet order). Outcome: status
+    cohesive_law (law_summary), mesh_meta (scale, rotation, tet order, jitter). Outcome: status
     ("ok", or "aborted" by the run's alarm, with its ``reason``), max_platen_penetration_m
     (the deepest any node went into a platen), first_failure (the first fully failed
     interfaces, found at the first contact rebuild after a pair failed: step, travel,
@@ -231,7 +231,7 @@ def crush_result(stepper, disp, ftop, fbot, rec, n_done, wall, *, counts, iface_
         "cohesive_law": law_summary(stiff, sc.cohesive),
         **(extra or {}),
         "mesh_meta": {k: v for k, v in (stepper.mesh.meta if stepper.mesh else {}).items()
-                      if k in ("scale", "rotated", "tet_order")},
+                      if k in ("scale", "rotated", "tet_order", "jitter")},
     })
     return CrushResult(
         curve={"step": np.arange(n_done), "disp_m": disp, "force_top_N": ftop,

@@ -27,6 +27,10 @@ class Grain:
     orient: bool = True  # smallest principal dimension along z (skipped for isotropic grains)
     size_factor: float = 1.0  # gmsh interior size factor (surface meshes only)
     morton: bool = True  # reorder tets along a Morton curve (memory locality)
+    # interior nodes moved by up to this fraction of their shortest edge (meshing.perturb:
+    # another mesh of the same solid, to sample the fracture path); 0 = the mesh as read
+    jitter: float = 0.0
+    seed: int = 0  # seed of the jitter's random generator
 
 
 @dataclass(frozen=True)
@@ -127,6 +131,8 @@ class Scene:
         m = self.material
         if m.E <= 0 or m.rho <= 0 or not (-1.0 < m.nu < 0.5):
             raise ValueError("material: need E > 0, rho > 0, -1 < nu < 0.5")
+        if not (0.0 <= self.grain.jitter < 1.0):
+            raise ValueError("grain.jitter must be in [0, 1) (a fraction of the shortest edge)")
         c = self.cohesive
         if c.enabled and min(c.sigma_n, c.tau_1, c.tau_2, c.gc, c.penalty_alpha) <= 0:
             raise ValueError("cohesive: strengths, gc and penalty_alpha must be > 0")

@@ -20,7 +20,7 @@ called by :func:`run`; the loop itself only keeps the force curve and the ledger
 
 Public
 ------
-prepare_mesh(scene, mesh=None) -> TetMesh        normalised, Morton-ordered grain
+prepare_mesh(scene, mesh=None) -> TetMesh        normalised, jittered, Morton-ordered grain
 Stepper(state, scene, mesh=None, decomposition=None)   the phases, the ledger, the platens
 PairTable(state, cohesive)                       the interfaces of the split phase
 CrushResult                                      what a run returns
@@ -43,6 +43,7 @@ import numpy as np
 from ..errors import HpcfdemError, SimulationError
 from ..meshing.cohesive import conforming_topology, split_for_cohesion
 from ..meshing.ordering import morton_order, reorder_tets
+from ..meshing.perturb import jitter_interior
 from ..meshing.tets import TetMesh, load_grain_mesh, mesh_surface, normalise_grain
 from ..parallel.partition import DEFAULT_PARTITION
 from .cohesive_law import fast_path_bounds, law_constants
@@ -85,7 +86,10 @@ def prepare_mesh(scene: Scene, mesh=None) -> TetMesh:
     """The grain of ``scene`` as a normalised TetMesh.
 
     ``mesh`` may be None (use ``scene.grain.mesh``), a path (tet or surface mesh file), a
-    :class:`~hpcfdem.shapes.surface.Surface` (meshed with gmsh) or a TetMesh.
+    :class:`~hpcfdem.shapes.surface.Surface` (meshed with gmsh) or a TetMesh. Then the
+    interior nodes are jittered by ``grain.jitter`` with ``grain.seed``
+    (:func:`~hpcfdem.meshing.perturb.jitter_interior`; 0: the mesh as normalised) and
+    the tets put in Morton order.
     """
     g = scene.grain
     d_eq = g.equivalent_diameter if g.equivalent_diameter > 0 else None
@@ -97,6 +101,8 @@ def prepare_mesh(scene: Scene, mesh=None) -> TetMesh:
         tm = normalise_grain(mesh, d_eq, g.orient)
     else:  # a Surface
         tm = normalise_grain(mesh_surface(mesh, size_factor=g.size_factor), d_eq, g.orient)
+    # after normalising: the jitter keeps the solid's region, so its scale and axes hold
+    tm = jitter_interior(tm, g.jitter, g.seed)
     if g.morton:
         tm = reorder_tets(tm, morton_order(tm))
     return tm
