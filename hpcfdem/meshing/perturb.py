@@ -6,10 +6,12 @@ the interior nodes by a random fraction of their shortest incident edge gives an
 lattice of the same grain, and a set of seeds a sample of paths (``hpcfdem bench crush
 --seeds``).
 
-It is physics-neutral: the boundary nodes do not move and every tet stays positively
+It keeps the solid: the boundary nodes do not move and every tet stays positively
 oriented, so the solid is the same region of space (its volume, centroid and second
 moments, which only depend on the region, are unchanged); only the subdivision of the
-interior, hence the lumped masses and the interface faces, changes.
+interior changes: the interface faces, the lumped masses and the tet shapes (the time
+step falls with the smallest inscribed radius; docs/physics.md gives what it does to
+the crush peak).
 
 Public
 ------
