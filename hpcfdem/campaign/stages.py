@@ -422,8 +422,6 @@ def _fit_or_reuse(task: Task, ctx: StageContext, surface: Surface):
     reused), refits = :func:`_refits_vs_nmax`; they are cached with the model, so every
     task of the key stores them, fitted here or reused.
     """
-    import warnings
-
     key = (task.grain_index, task.variant)
     if key not in ctx.fits:
         cached = ctx.load_fit(task)
@@ -432,14 +430,12 @@ def _fit_or_reuse(task: Task, ctx: StageContext, surface: Surface):
     if key in ctx.fits:
         model, stats, refits = ctx.fits[key]
         return model, stats, refits, True
-    from ..shapes.sh_fit import StarShapeWarning, fit_cartesian, fit_spherical
+    from ..shapes.sh_fit import fit_cartesian, fit_spherical
 
     stats: dict = {}
     if task.variant == "spherical":
-        def fit(n):
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", StarShapeWarning)
-                return fit_spherical(surface, n, warn=False)
+        def fit(n):  # a non-star grain is fitted anyway: its flag is in the task's rows
+            return fit_spherical(surface, n, warn=False)
 
         stats["param_time_s"] = 0.0
     else:
@@ -499,7 +495,6 @@ def _refits_vs_nmax(orig: Surface, model, fit, degrees=(), level: int = 3):
 
 
 def _shape_stage(task: Task, ctx: StageContext, res: TaskResult) -> Surface:
-    from ..report.shapes import reconstruction_indices
     from ..shapes.geodesic import evaluate_on_geodesic, icosphere
     from ..shapes.repair import repair_output
     from ..shapes.star import is_star_shaped
@@ -541,9 +536,31 @@ def _shape_stage(task: Task, ctx: StageContext, res: TaskResult) -> Surface:
         res.timings["shape_s"] = time.perf_counter() - t0
         raise MeshError(f"{orig.name}: {task.variant} SH at level {task.level} is not a valid "
                         f"surface, not meshed: {'; '.join(verdict['defects'])}")
-    res.indices = reconstruction_indices(model, surf)
+    res.indices = _task_indices(model, surf, nmax_idx)
     res.timings["shape_s"] = time.perf_counter() - t0
     return surf
+
+
+def _task_indices(model, surf: Surface, refits: np.ndarray) -> dict:
+    """Shape indices of a task's surface, roundness on 1280 triangles
+    (:func:`hpcfdem.report.shapes.reconstruction_indices`).
+
+    Off that level, roundness and the inscribed radius are those of the model evaluated
+    at 1280 triangles, which the degree-nmax row of ``refits`` (nmax+1, K) already holds
+    (the same surface, the same computation): they are taken from there, not searched
+    again. At 1280 triangles (the surface itself, repaired or not) they are computed.
+    """
+    from ..report.shapes import reconstruction_indices
+    from ..shapes.indices import ROUNDNESS_FACES, shape_indices
+    from .store import INDEX_COLUMNS
+
+    row = dict(zip(INDEX_COLUMNS, refits[model.nmax], strict=True))
+    keys = ("roundness", "inscribed_radius_m")
+    if surf.n_faces == ROUNDNESS_FACES or not all(np.isfinite(row[k]) for k in keys):
+        return reconstruction_indices(model, surf)
+    out = shape_indices(surf, with_roundness=False)
+    out.update({k: row[k] for k in keys})
+    return out
 
 
 def _mesh_stage(surf: Surface, res: TaskResult, size_m: float = REFERENCE_SIZE_M):

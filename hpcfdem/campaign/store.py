@@ -74,6 +74,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -243,10 +244,19 @@ def dataset_builds(datasets) -> str:
     their grain cache (:func:`hpcfdem.shapes.datasets.cache_key`, over the procedure, its
     code version and the input files), so a file is never resumed on other grains of
     the same names. Synthetic sets have no build."""
-    from ..shapes.datasets import cache_key, dataset_names
+    from ..shapes.datasets import dataset_names
 
     known = set(dataset_names())
-    return json.dumps({d: cache_key(d)[:16] for d in sorted(datasets) if d in known})
+    return json.dumps({d: _build_key(d) for d in sorted(datasets) if d in known})
+
+
+@cache
+def _build_key(dataset: str) -> str:
+    """The data set's build key, hashed once per process (it reads every input file; the
+    fit cache asks for it at every task)."""
+    from ..shapes.datasets import cache_key
+
+    return cache_key(dataset)[:16]
 
 
 def create_store(path, cfg: CampaignConfig, tasks: list[Task], grains: list[tuple[str, str]],

@@ -11,6 +11,7 @@ from hpcfdem.campaign.store import (
     INDEX_COLUMNS,
     LAYOUT,
     TaskResult,
+    _build_key,
     column,
     create_store,
     open_store,
@@ -170,5 +171,8 @@ def test_resume_refuses_a_file_of_another_data_set_build(tmp_path, comm, monkeyp
         assert json.loads(f.attrs["dataset_builds"]) == {"lbs82": ds.cache_key("lbs82")[:16]}
     open_store(tmp_path / "c.h5", cfg, tasks, comm).close()
     monkeypatch.setattr(ds, "CODE_VERSION", "another procedure")
+    _build_key.cache_clear()          # the key is hashed once per process
     with pytest.raises(StoreError, match="another version of the data sets"):
         open_store(tmp_path / "c.h5", cfg, tasks, comm)
+    monkeypatch.undo()
+    _build_key.cache_clear()          # later tests hash the real build again
